@@ -36,6 +36,7 @@ import dataclasses
 import math
 import numbers
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -50,7 +51,7 @@ from .model import accelerations, model_constants
 from .params import PAPER_PARAMS, Params
 
 __all__ = ["RigProfile", "DEFAULT_RIG", "load_rig", "sample_plants", "quantise", "rig_verdicts", "rig_simulate",
-           "rig_measures", "TOLERANT_FIELDS"]
+           "rig_measures", "rig_trace", "RigTrace", "TOLERANT_FIELDS"]
 
 TOLERANT_FIELDS = ("m", "r", "L", "Je", "Be", "Km", "Kf")
 """The plant parameters drawn within the tolerance (``g`` is exact)."""
@@ -207,7 +208,7 @@ class _HeldInput:
 
 
 def _rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: bool = False,
-                 freeze_angle=FREEZE_ANGLE, reduction=None):
+                 freeze_angle=FREEZE_ANGLE, reduction=None, trace: bool = False):
     """One run of the sampled loop from ``x0`` (4,) for ``n_samples`` samples of ``n_sub`` RK4 steps.
 
     ``loop``: a :class:`~ripjax.closed_loop.ClosedLoop` (K, plant, x_ref, u_max, dt; its saturation mode is
@@ -215,7 +216,10 @@ def _rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: 
     (and with ``store`` the states after every RK4 step, (n_samples * n_sub, 4)).  ``reduction``: another
     :class:`~ripjax.closed_loop.Reduction` that does not read the input (e.g. the search's soft MP), with
     ``end_chunk`` after every sample, instead of the outcome.  ``loop.saturation == "smooth"`` uses the
-    softplus corners of :func:`~ripjax.closed_loop.smooth_clip` (for gradients).
+    softplus corners of :func:`~ripjax.closed_loop.smooth_clip` (for gradients).  ``trace`` (with
+    ``store``): also the controller's variables at every sample ``k``, a tuple of (n_samples,) arrays
+    ``(theta_1, theta_2, v_1, v_2, u_k, u_applied)`` (the encoder readings, the rate estimates, the law's
+    output and the input held over ``[t_k, t_{k+1})``: ``u_k``, or ``u_{k-1}`` with the delay).
     """
     Ts, q, a = rig
     K, r = loop.K, loop.x_ref
@@ -255,11 +259,16 @@ def _rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: 
         else:
             c, xs = jax.lax.scan(sub, c, None, length=n_sub)
         x, frozen, k, red = c
+        if trace and store:
+            xs = (xs, (th1, th2, v1, v2, u_k, held.u))
         return (x, frozen, k, red_k.end_chunk(red), (th1, th2, v1, v2, u_k)), xs
 
     carry, xs = jax.lax.scan(sample, init, None, length=n_samples)
     xf, _, _, red, _ = carry
     out = reduction0.finish(red, jnp.stack(xf))
+    if store and trace:
+        xs, ctrl = xs
+        return out, xs.reshape(n_samples * n_sub, 4), ctrl
     if store:
         return out, xs.reshape(n_samples * n_sub, 4)
     return out
@@ -359,6 +368,67 @@ def rig_simulate(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER
     return t, xs.reshape(x0.shape[:-1] + xs.shape[1:])
 
 
+class RigTrace(NamedTuple):
+    """What :func:`rig_trace` returns; ``...`` stands for the leading shape of ``x0`` without its last
+    axis (``(N,)`` for ``N`` starts, ``()`` for one).
+
+    Attributes:
+        t_k: (S,) sample times ``k Ts``, ``k = 0 .. S-1``, ``S = t_final / Ts``.
+        theta: (..., S, 2) encoder readings of the arm and pendulum angles at ``t_k``, ``q round(x/q)``.
+        v: (..., S, 2) the filtered-derivative rate estimates at ``t_k``.
+        u_command: (..., S) the law's output at ``t_k``, ``clip(-K (xhat_k - x_ref), +-u_max)``.
+        u: (..., S) the input held over ``[t_k, t_{k+1})``: ``u_command``, or with ``rig.delay`` the
+            previous sample's (``0`` over the first sample).
+        t: (T,) the RK4 step times, ``T = t_final / dt + 1``.
+        x: (..., T, 4) the true state at every step (integrated on after a fall, as :func:`rig_simulate`).
+        u_t: (..., T) the input the plant sees from ``t`` on (``u`` repeated over the ``Ts/dt`` steps of
+            each sample; the last row repeats the last step's).
+    """
+
+    t_k: np.ndarray
+    theta: np.ndarray
+    v: np.ndarray
+    u_command: np.ndarray
+    u: np.ndarray
+    t: np.ndarray
+    x: np.ndarray
+    u_t: np.ndarray
+
+
+@jax.jit(static_argnames=("n_samples", "n_sub", "delay"))
+def _rig_trace_batch(loop, rig, x0, n_samples, n_sub, delay):
+    return jax.vmap(lambda x: _rig_rollout(loop, rig, x, n_samples, n_sub, delay, store=True,
+                                           freeze_angle=jnp.inf, trace=True))(x0)
+
+
+def rig_trace(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3,
+              x_ref=None) -> RigTrace:
+    """The rig loop of one plant with what its controller saw and did at every sample: a :class:`RigTrace`
+    (NumPy arrays).  Its ``x`` and ``t`` are those of :func:`rig_simulate`; the per-sample ``theta``,
+    ``v``, ``u_command`` and ``u`` follow the equations of the module docstring."""
+    if _is_batched(params):
+        raise InputError("rig_trace takes one plant; loop over the plants of sample_plants")
+    loop, _, x0, n, n_sub, _ = _prepare(K, x0, rig, params, t_final, dt, x_ref)
+    batch = x0.reshape(-1, 4)
+    S = n // n_sub
+    _, xs, (th1, th2, v1, v2, u_cmd, u_app) = _rig_trace_batch(loop, _rig_consts(rig, loop.K.dtype), batch,
+                                                               n_samples=S, n_sub=n_sub, delay=rig.delay)
+    lead = x0.shape[:-1]
+    xs = np.concatenate([np.asarray(batch)[:, None], np.asarray(xs)], axis=1)
+    u = np.asarray(u_app)
+    u_t = np.concatenate([np.repeat(u, n_sub, axis=1), u[:, -1:]], axis=1)
+    return RigTrace(
+        t_k=np.arange(S) * float(rig.Ts),
+        theta=np.stack([np.asarray(th1), np.asarray(th2)], axis=-1).reshape(lead + (S, 2)),
+        v=np.stack([np.asarray(v1), np.asarray(v2)], axis=-1).reshape(lead + (S, 2)),
+        u_command=np.asarray(u_cmd).reshape(lead + (S,)),
+        u=u.reshape(lead + (S,)),
+        t=np.arange(n + 1) * float(dt),
+        x=xs.reshape(lead + xs.shape[1:]),
+        u_t=u_t.reshape(lead + u_t.shape[1:]),
+    )
+
+
 def _default_states(n: int, seed: int = 0) -> np.ndarray:
     """The search's validation box (``ripjax.search.problem.DEFAULT_REGION``), scrambled Sobol."""
     from scipy.stats import qmc
@@ -372,18 +442,23 @@ def _default_states(n: int, seed: int = 0) -> np.ndarray:
 
 
 def rig_measures(K, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0, n_states: int = 4096, x0=None,
-                 t_final=5.0, dt=1e-3, settle: SettleTolerance = DEFAULT_SETTLE) -> dict:
+                 t_final=5.0, dt=1e-3, settle: SettleTolerance = DEFAULT_SETTLE, params: Params = PAPER_PARAMS) -> dict:
     """Robust measures of ``K`` (designed on the nominal plant): the caught fraction on the rig over ``M``
     plants drawn within ``rig.tolerance`` (``seed``): mean, worst plant, 10 % quantile over plants; the
     nominal plant on the rig; and the ideal continuous loop (nominal plant, ``u_max`` of the rig) for
-    reference.  States: ``x0``, or ``n_states`` Sobol states (seed 0) of the search's validation box."""
+    reference.  States: ``x0``, or ``n_states`` Sobol states (seed 0) of the search's validation box.
+    ``params``: the nominal plant (one :class:`~ripjax.params.Params`, Table 1 by default): the plants are
+    drawn around it, and the nominal-plant and ideal-loop measures run on it."""
+    if not isinstance(params, Params) or _is_batched(params):
+        raise InputError("rig_measures: params must be one nominal plant (a ripjax.Params of scalars), got "
+                         f"{type(params).__name__}{' (a batch)' if isinstance(params, Params) else ''}")
     X = _default_states(n_states) if x0 is None else np.asarray(x0, dtype=np.float64)
-    plants = sample_plants(M, rig.tolerance, seed)
+    plants = sample_plants(M, rig.tolerance, seed, nominal=params)
     per_plant = rig_verdicts(K, X, rig=rig, params=plants, t_final=t_final, dt=dt, settle=settle).caught
     frac = per_plant.reshape(M, -1).mean(axis=1)
-    nominal = rig_verdicts(K, X, rig=rig, t_final=t_final, dt=dt, settle=settle).caught.mean()
-    ideal = verdicts(K, X, t_final=t_final, dt=dt, u_max=None if math.isinf(rig.u_max) else rig.u_max,
-                     settle=settle)
+    nominal = rig_verdicts(K, X, rig=rig, params=params, t_final=t_final, dt=dt, settle=settle).caught.mean()
+    ideal = verdicts(K, X, params=params, t_final=t_final, dt=dt,
+                     u_max=None if math.isinf(rig.u_max) else rig.u_max, settle=settle)
     return {
         "caught_mean": float(frac.mean()),
         "caught_worst": float(frac.min()),

@@ -51,8 +51,10 @@ def test_ts_equal_dt_fine_encoder_matches_ideal_closely(gains):
 
 # ---------------------------------------------------------------- (b) independent NumPy transcription
 
-def _numpy_rig(K, x0, R: RigProfile, p, t_final, dt):
-    """The rig loop, scalar, plain Python loops: MP, verdict code, x(t_f)."""
+def _numpy_rig(K, x0, R: RigProfile, p, t_final, dt, log=None):
+    """The rig loop, scalar, plain Python loops: MP, verdict code, x(t_f).  ``log`` (a dict): filled with
+    the per-sample readings ``theta``, rate estimates ``v``, law outputs ``u_command``, held inputs ``u``
+    and the state after every RK4 step ``x`` (the start first)."""
     K = np.asarray(K, float).reshape(4)
     n_sub = int(round(R.Ts / dt))
     n_samples = int(round(t_final / R.Ts))
@@ -81,10 +83,15 @@ def _numpy_rig(K, x0, R: RigProfile, p, t_final, dt):
         u_k = float(np.clip(-K @ (np.concatenate([th, v])), -R.u_max, R.u_max))
         u = u_prev if R.delay else u_k
         u_prev = u_k
+        if log is not None:
+            for key, value in (("theta", th.copy()), ("v", v.copy()), ("u_command", u_k), ("u", u)):
+                log.setdefault(key, []).append(value)
         for _ in range(n_sub):
             if frozen:
                 break
             xn = rk4(x, u)
+            if log is not None:
+                log.setdefault("x", [np.asarray(x0, float)]).append(xn)
             if not np.all(np.isfinite(xn) & (np.abs(xn) < 1e6)):
                 blew = True
                 frozen = done = True
@@ -142,6 +149,75 @@ def test_numpy_transcription_trajectory_agrees_for_one_second(gains, case):
     mp, verdict, xf = _numpy_rig(K, x0, R, ripjax.PAPER_PARAMS, 1.0, dt)
     assert verdict == int(v.verdict) == 0
     assert np.abs(np.asarray(v.x_final) - xf).max() < 1e-8
+
+
+@pytest.mark.parametrize("case", [0, 1, 2])
+def test_rig_trace_follows_the_equations_and_the_numpy_transcription(gains, case):
+    """rig_trace's per-sample variables: the readings are q round(x/q) of its own true states at t_k, the
+    rate estimates follow the filter recursion from rest, u is the clipped law held (with the delay: one
+    sample late, 0 first); and all of it equals the independent NumPy loop over 1 s."""
+    x0, R, dt = CASES[case]
+    K = np.asarray(gains["C2"], float)
+    T = 1.0
+    tr = rigmod.rig_trace(K, np.stack([x0, -x0]), rig=R, t_final=T, dt=dt)
+    n_sub, S = int(round(R.Ts / dt)), int(round(T / R.Ts))
+    assert tr.theta.shape == (2, S, 2) and tr.v.shape == (2, S, 2) and tr.u.shape == (2, S)
+    assert tr.x.shape == (2, S * n_sub + 1, 4) and tr.t.shape == (S * n_sub + 1,) and tr.u_t.shape == (2, S * n_sub + 1)
+    np.testing.assert_allclose(tr.t_k, np.arange(S) * R.Ts, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tr.t[::n_sub][:S], tr.t_k, rtol=0, atol=1e-12)
+    t_sim, x_sim = rig_simulate(K, np.stack([x0, -x0]), rig=R, t_final=T, dt=dt)
+    np.testing.assert_array_equal(tr.x, np.asarray(x_sim))
+    for i in range(2):
+        xk = tr.x[i, ::n_sub][:S]  # the true state at the sample times
+        np.testing.assert_allclose(tr.theta[i], R.q * np.round(xk[:, :2] / R.q), rtol=0, atol=1e-12)
+        v, prev = np.zeros(2), tr.theta[i, 0]
+        for k in range(S):
+            v = (1 - R.a) * v + R.a * (tr.theta[i, k] - prev) / R.Ts
+            prev = tr.theta[i, k]
+            np.testing.assert_allclose(tr.v[i, k], v, rtol=1e-9, atol=1e-9)
+        u_cmd = np.clip(-(np.concatenate([tr.theta[i], tr.v[i]], axis=1) @ K), -R.u_max, R.u_max)
+        np.testing.assert_allclose(tr.u_command[i], u_cmd, rtol=0, atol=1e-9)
+        held = np.concatenate([[0.0], u_cmd[:-1]]) if R.delay else u_cmd
+        np.testing.assert_allclose(tr.u[i], held, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(tr.u_t[i], np.concatenate([np.repeat(tr.u[i], n_sub), tr.u[i, -1:]]))
+        log = {}
+        _numpy_rig(K, x0 if i == 0 else -x0, R, ripjax.PAPER_PARAMS, T, dt, log=log)
+        np.testing.assert_allclose(tr.x[i], np.array(log["x"]), rtol=0, atol=1e-8)
+        np.testing.assert_allclose(tr.theta[i], np.array(log["theta"]), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(tr.v[i], np.array(log["v"]), rtol=0, atol=1e-8)
+        np.testing.assert_allclose(tr.u[i], np.array(log["u"]), rtol=0, atol=1e-8)
+    assert np.abs(np.diff(tr.theta[0, :, 1])).max() > 0  # the readings move
+    if R.delay:
+        assert tr.u[0, 0] == 0.0 and tr.u_command[0, 0] != 0.0
+
+
+def test_rig_trace_errors(gains):
+    with pytest.raises(InputError, match="one plant"):
+        rigmod.rig_trace(gains["C2"], np.zeros(4), params=sample_plants(2))
+    with pytest.raises(InputError, match="multiple of dt"):
+        rigmod.rig_trace(gains["C2"], np.zeros(4), dt=3e-4)
+
+
+def test_rig_measures_params_is_the_nominal_plant(gains):
+    """params= moves the sampled plants, the nominal-plant rig measure and the ideal loop to that plant;
+    the default is Table 1 (the same numbers as before the keyword)."""
+    K = gains["C2"]
+    X = np.array([[0.0, 0.3, 0.0, 0.0], [0.2, -0.5, 0.0, 1.0], [0.0, 0.9, 0.0, 0.0], [0.5, 0.1, 1.0, 0.0]])
+    heavy = ripjax.PAPER_PARAMS.replace(m=0.16)
+    m_def = rigmod.rig_measures(K, M=2, x0=X, t_final=1.0)
+    m_tab = rigmod.rig_measures(K, M=2, x0=X, t_final=1.0, params=ripjax.PAPER_PARAMS)
+    assert m_def == m_tab
+    m = rigmod.rig_measures(K, M=2, x0=X, t_final=1.0, params=heavy)
+    plants = sample_plants(2, 0.1, 0, nominal=heavy)
+    per = rig_verdicts(K, X, params=plants, t_final=1.0).caught.mean(axis=1)
+    assert m["caught_per_plant"] == per.tolist()
+    assert m["caught_nominal_rig"] == float(rig_verdicts(K, X, params=heavy, t_final=1.0).caught.mean())
+    ideal = ripjax.metrics.verdicts(K, X, params=heavy, t_final=1.0, u_max=10.0)
+    assert m["caught_ideal"] == float(ideal.caught.mean()) and m["held_ideal"] == float(ideal.held.mean())
+    mp_heavy = rig_verdicts(K, X, params=heavy, t_final=1.0).mp
+    assert np.abs(mp_heavy - rig_verdicts(K, X, t_final=1.0).mp).max() > 1e-3  # the plant matters
+    with pytest.raises(InputError, match="one nominal plant"):
+        rigmod.rig_measures(K, M=2, x0=X, t_final=1.0, params=plants)
 
 
 # ---------------------------------------------------------------- (c) input errors, one line
