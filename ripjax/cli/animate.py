@@ -7,12 +7,16 @@ from .options import (
     STATE_HELP,
     CLIError,
     add_poles,
+    add_rig,
     add_run_options,
     check_steps,
     integer,
     load_params,
+    load_rig_option,
     parse_state,
     positive_float,
+    rig_record,
+    rig_u_max,
 )
 from .output import OutputFolder, check_out_folder, progress_bar, record
 from .simulate import outcome, verdict_text
@@ -23,7 +27,9 @@ EPILOG = """examples:
   ripjax animate --x0 0,0.7,0,0 --poles C2 --compare C1 --out anim/c1_c2
   ripjax animate --x0 0,0.7,0,0 --poles C2 --compare optimized:unsaturated --out anim/optimized
 writes animation.gif: for each controller a top view (arm circle, cf. Fig. 8) and a side view of the
-pendulum (cf. Fig. 10), with the pendulum angle and voltage traced below and the time on top."""
+pendulum (cf. Fig. 10), with the pendulum angle and voltage traced below and the time on top.
+With --rig: the true state of the sampled rig loop on the nominal plant (--params), the held voltage,
+and the rig's verdicts."""
 
 MAX_FRAMES = 1000
 
@@ -37,6 +43,7 @@ def add_arguments(p) -> None:
     p.add_argument("--fps", type=positive_float, default=25.0, help="frames per simulated second (default: 25)")
     p.add_argument("--dpi", type=integer(10, 400), default=80,
                    help="resolution, 10 to 400 (default: 80, 800 x 512 pixels for two)")
+    add_rig(p, "animates the rig loop's true state on the nominal plant (--params)")
     add_run_options(p, "animation")
 
 
@@ -61,30 +68,51 @@ def run(args) -> int:
     if args.t_final * args.fps > MAX_FRAMES:
         raise CLIError(f"--t-final {args.t_final:g} s at --fps {args.fps:g} is over {MAX_FRAMES} frames; "
                        "lower --t-final or --fps")
+    rig = load_rig_option(args)
+    u_max = args.u_max if rig is None else rig_u_max(rig)
     check_out_folder(args.out, args.force)
-    note_limits(controllers, args.u_max)
+    note_limits(controllers, u_max)
     K = gains(controllers, params)
 
     from ..closed_loop import simulate
     from ..metrics import settled_mask
     from ..viz.animate import frame_indices, render_animation
 
-    settings = {"x0": x0, "u_max": args.u_max, "t_final": args.t_final, "dt": args.dt, "fps": args.fps,
+    settings = {"x0": x0, "u_max": u_max, "t_final": args.t_final, "dt": args.dt, "fps": args.fps,
                 "dpi": args.dpi}
+    if rig is not None:
+        settings.update(loop="rig", rig=rig_record(rig))
     with OutputFolder(args.out, args.force) as out:
         runs, results, t = {}, {}, None
         for c in controllers:
-            tr = simulate(K[c.label], x0, params=params, t_final=args.t_final, dt=args.dt, u_max=args.u_max)
-            t = np.asarray(tr.t)
-            runs[c.label] = (np.asarray(tr.x), np.asarray(tr.u))
-            o = outcome(tr)
-            caught = bool(o["verdict"] == "held" and settled_mask(np.asarray(tr.x)[-1]))
+            if rig is None:
+                tr = simulate(K[c.label], x0, params=params, t_final=args.t_final, dt=args.dt, u_max=args.u_max)
+                t = np.asarray(tr.t)
+                runs[c.label] = (np.asarray(tr.x), np.asarray(tr.u))
+                o = outcome(tr)
+                caught = bool(o["verdict"] == "held" and settled_mask(np.asarray(tr.x)[-1]))
+            else:
+                import math
+
+                from ..closed_loop import VERDICTS
+                from ..rig import rig_trace, rig_verdicts
+
+                tr = rig_trace(K[c.label], x0, rig=rig, params=params, t_final=args.t_final, dt=args.dt)
+                v = rig_verdicts(K[c.label], x0, rig=rig, params=params, t_final=args.t_final, dt=args.dt)
+                t = np.asarray(tr.t)
+                runs[c.label] = (np.asarray(tr.x), np.asarray(tr.u_t))
+                ev = float(v.event_time)
+                o = {"verdict": VERDICTS[int(v.verdict)], "MP_rad": float(v.mp),
+                     "event_time_s": None if math.isnan(ev) else ev}
+                caught = bool(v.caught)
             results[c.label] = {"MP_rad": o["MP_rad"], "verdict": o["verdict"], "fell": o["verdict"] != "held",
                                 "caught": caught, "event_time_s": o["event_time_s"]}
-        limit = "" if args.u_max is None else f", |u| ≤ {args.u_max:g} V"
+        limit = "" if u_max is None else f", |u| ≤ {u_max:g} V"
+        if rig is not None:
+            limit += f", rig (Ts = {rig.Ts * 1e3:g} ms, {rig.counts_per_rev} counts/rev)"
         title = f"x(0) = [{', '.join(f'{v:g}' for v in x0)}]{limit}"
         with progress_bar(args, len(frame_indices(t, args.fps)), "animate", unit="frame") as bar:
-            render_animation(t, runs, out.path("animation.gif"), params=params, fps=args.fps, u_max=args.u_max,
+            render_animation(t, runs, out.path("animation.gif"), params=params, fps=args.fps, u_max=u_max,
                              title=title, dpi=args.dpi, progress=lambda done, total: bar.update(done - bar.n))
         size = out.path("animation.gif").stat().st_size
         record(out, args, params, settings, controllers, K, files=["animation.gif"], results=results)

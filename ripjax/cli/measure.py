@@ -3,7 +3,24 @@
 from __future__ import annotations
 
 from .controllers import gains, note_limits, pole_sets
-from .options import add_poles, add_run_options, check_steps, integer, load_params, positive_float
+from .options import (
+    CLIError,
+    Given,
+    add_plants,
+    add_poles,
+    add_rig,
+    add_run_options,
+    check_steps,
+    given,
+    integer,
+    json_safe,
+    load_params,
+    load_rig_option,
+    positive_float,
+    refuse_without_rig,
+    rig_record,
+    rig_u_max,
+)
 from .output import OutputFolder, check_out_folder, record, write_csv
 
 NAME = "measure"
@@ -14,7 +31,14 @@ EPILOG = """examples:
 writes measures.json (everything, per pole set), measures.csv (one row per pole set), run.json and
 params.toml.  held: MP < pi over t_f; caught: held and back home at t_f (|x1 - x1_ref| <= 0.1 rad,
 |x2| <= 0.05 rad, |x3|, |x4| <= 0.5 rad/s).  A reach printed as ">= 3.142 (the searched limit)" did not
-fail anywhere on the searched range."""
+fail anywhere on the searched range.
+With --rig (e.g. --rig default --plants 16): the robust measures of ripjax.rig.rig_measures instead, per
+pole set: the caught fraction on the rig, mean / worst / 10 % quantile over --plants plants drawn within
+the profile's tolerance around the nominal plant (--params, --plant-seed), on the nominal plant, and on
+the ideal loop (same voltage limit), over --n-validation Sobol states; measures.json and measures.csv."""
+
+RIG_CSV_COLUMNS = ["controller", "poles", "caught_mean", "caught_worst", "caught_q10", "caught_nominal_rig",
+                   "caught_ideal", "held_ideal", "plants", "plant_seed", "n_states"]
 
 CSV_COLUMNS = ["controller", "poles", "held", "caught", "reach_x2_held_rad", "reach_x2_caught_rad",
                "reach_x1_held_rad", "reach_x1_caught_rad", "peak_u_p50_V", "peak_u_p90_V", "arm_travel_p90_rad",
@@ -27,8 +51,10 @@ def add_arguments(p) -> None:
                    help="validation states (scrambled Sobol, seed 0, over the default box; default 16384)")
     p.add_argument("--arm-limit", type=positive_float, default=None, metavar="RAD",
                    help="a start whose arm travels farther (max |x1| > RAD) is not caught (default: none)")
-    p.add_argument("--reach-resolution", type=positive_float, default=1e-3, metavar="RAD",
+    p.add_argument("--reach-resolution", type=positive_float, default=1e-3, metavar="RAD", action=Given,
                    help="grid spacing of the axis reaches (default 0.001)")
+    add_rig(p, "measures.json then holds the robust measures (ripjax.rig.rig_measures)")
+    add_plants(p, 16)
     add_run_options(p)
 
 
@@ -43,9 +69,17 @@ def run(args) -> int:
     params = load_params(args)
     controllers = pole_sets(args.poles or ["C2"], args)
     check_steps(args)
+    refuse_without_rig(args, "plants", "plant_seed")
+    rig = load_rig_option(args)
+    if rig is not None:
+        for dest, what in (("arm_limit", "--arm-limit"), ("reach_resolution", "--reach-resolution")):
+            if getattr(args, dest) is not None and (dest == "arm_limit" or given(args, dest)):
+                raise CLIError(f"{what} does not apply with --rig (the robust measures are caught fractions only)")
     check_out_folder(args.out, args.force)
-    note_limits(controllers, args.u_max)
+    note_limits(controllers, args.u_max if rig is None else rig_u_max(rig))
     K = gains(controllers, params)
+    if rig is not None:
+        return _run_rig(args, params, controllers, K, rig)
     results = {}
     for c in controllers:
         results[c.label] = {"poles": format_poles(c.poles), **measures(
@@ -76,5 +110,37 @@ def run(args) -> int:
             if st:
                 print(f"  caught starts: peak |u| p50 {pu['p50']:.2f} / p90 {pu['p90']:.2f} V, arm travel p90 "
                       f"{at['p90']:.2f} rad, 2 % settling p50 {st['p50']:.2f} / p90 {st['p90']:.2f} s")
+        print(f"wrote measures.json, measures.csv, run.json, params.toml to {args.out}")
+    return 0
+
+
+def _run_rig(args, params, controllers, K, rig) -> int:
+    """measure --rig: ripjax.rig.rig_measures per pole set."""
+    import json
+
+    from ..poles import format_poles
+    from ..rig import rig_measures
+
+    results = {}
+    for c in controllers:
+        m = rig_measures(K[c.label], rig, M=args.plants, seed=args.plant_seed, n_states=args.n_validation,
+                         t_final=args.t_final, dt=args.dt, params=params)
+        results[c.label] = json_safe({"poles": format_poles(c.poles), **m, "rig": rig_record(rig)})
+    settings = {"loop": "rig", "rig": rig_record(rig), "u_max": rig_u_max(rig), "t_final": args.t_final,
+                "dt": args.dt, "n_validation": args.n_validation, "plants": args.plants, "plant_seed": args.plant_seed}
+    with OutputFolder(args.out, args.force) as out:
+        out.path("measures.json").write_text(json.dumps(results, indent=2) + "\n")
+        rows = [[label, m["poles"], *(f"{m[k]:.6f}" for k in RIG_CSV_COLUMNS[2:8]), m["M"], m["seed"], m["n_states"]]
+                for label, m in results.items()]
+        write_csv(out.path("measures.csv"), RIG_CSV_COLUMNS, rows)
+        record(out, args, params, settings, controllers, K, files=["measures.json", "measures.csv"], results=results)
+    if not args.quiet:
+        from .simulate import rig_title
+
+        print(f"{rig_title(rig)}; {args.plants} plants within ±{100 * rig.tolerance:g} % (seed {args.plant_seed})")
+        for label, m in results.items():
+            print(f"{label}: caught on the rig: mean {m['caught_mean']:.3f}, worst plant {m['caught_worst']:.3f}, "
+                  f"10 % quantile {m['caught_q10']:.3f}; nominal plant {m['caught_nominal_rig']:.3f}; ideal loop "
+                  f"{m['caught_ideal']:.3f} (held {m['held_ideal']:.3f}) of {m['n_states']} starts")
         print(f"wrote measures.json, measures.csv, run.json, params.toml to {args.out}")
     return 0

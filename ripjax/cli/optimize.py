@@ -13,17 +13,26 @@ from pathlib import Path
 from .options import (
     CLIError,
     CLIInterrupt,
+    Given,
     OptionValueError,
     add_common,
     add_params,
+    add_plants,
+    add_rig,
     add_u_max,
     as_input_error,
     check_steps,
     first_line,
+    given,
     integer,
+    json_safe,
     load_params,
+    load_rig_option,
     parse_u_max,
     positive_float,
+    refuse_without_rig,
+    rig_record,
+    rig_u_max,
 )
 from .output import FileLock, WriteError, check_out_parent, make_parents, remove_empty
 
@@ -36,6 +45,7 @@ EPILOG = """examples:
   ripjax optimize --init C2 --u-max 10 --steps 80 --seed 0 --out runs/sat10.json --float32
   ripjax optimize --init "-3,-4,-2+1j,-2-1j" --box -30 -2 20 --arm-limit 6.3 --params my_rig.toml --out runs/mine.json
   ripjax optimize ... --out runs/sat10.json --resume     # continue an interrupted run
+  ripjax optimize --rig default --init C2 --method cmaes --budget 60 --plants 4 --out runs/rig.json --float32
 
 The objective is "caught" by default: a start counts only if the pendulum is held (MP < pi) and the
 loop is back home at t_f (|x1 - x1_ref| <= 0.1, |x2| <= 0.05, |x3|, |x4| <= 0.5).  The progress bar
@@ -43,7 +53,15 @@ shows the step count, then surrogate = the smooth training objective (the mean s
 indicator over the training states), validation caught (or held) = the hard fraction of the validation
 states, measured every --eval-every steps, and the poles.
 <out>.ckpt.json is rewritten atomically every --checkpoint-every steps, so Ctrl-C or kill loses no
-finished step; '--poles optimized --optimized FILE' in the other subcommands reads the result."""
+finished step; '--poles optimized --optimized FILE' in the other subcommands reads the result.
+
+With --rig: the robust search of ripjax.search.robust on the sampled rig instead, for --budget seconds:
+--method gradient (Adam on the mean smooth caught indicator, straight-through quantiser) or cmaes (the
+hard caught fraction), from --init (C1, C2 or four poles), on --plants training plants (--plant-seed,
+default 100) x --n-train Sobol states (seed 1, default 256), designed on Table 1.  The result (poles, K,
+u_max, the rig profile) gets robust_measures on held-out plants (--validation-plants, seed 0) and
+states (--n-validation, default 4096, seed 0).  --resume, --checkpoint-every, --box, --objective,
+--arm-limit, --steps, --eval-every, --seed, --params and --init random do not apply and are refused."""
 
 INITS = {"c1": "C1", "c2": "C2", "random": "random"}
 
@@ -90,7 +108,7 @@ def add_arguments(p) -> None:
     p.add_argument("--init", type=parse_init, default="C2",
                    help="starting poles: C1, C2, random, or four poles inside --box such as '-3,-4,-2+1j,-2-1j' "
                         "(default C2)")
-    p.add_argument("--objective", type=parse_objective, default="caught",
+    p.add_argument("--objective", type=parse_objective, default="caught", action=Given,
                    help="caught (default: held and back home at t_f) or held (MP < pi only, the paper's criterion)")
     p.add_argument("--arm-limit", type=positive_float, default=None, metavar="RAD",
                    help="a start whose arm travels farther than RAD (max |x1|) is not caught (default: none)")
@@ -99,18 +117,29 @@ def add_arguments(p) -> None:
     p.add_argument("--t-final", type=positive_float, default=5.0, metavar="S", help="horizon t_f in s (default 5)")
     add_params(p)
     add_u_max(p)
-    p.add_argument("--steps", type=integer(1), default=120, help="Adam steps (default 120)")
-    p.add_argument("--seed", type=integer(0), default=0, help="seed for --init random (default 0)")
+    p.add_argument("--steps", type=integer(1), default=120, action=Given, help="Adam steps (default 120)")
+    p.add_argument("--seed", type=integer(0), default=0, action=Given, help="seed for --init random (default 0)")
     p.add_argument("--out", required=True, metavar="FILE.json", help="result file (JSON)")
     p.add_argument("--resume", action="store_true", help="continue from <out>.ckpt.json")
     p.add_argument("--force", action="store_true", help="overwrite an existing result or checkpoint")
-    p.add_argument("--lr", type=positive_float, default=0.05, help="Adam learning rate on theta (default 0.05)")
-    p.add_argument("--n-train", type=integer(1), default=1024, help="training states (Sobol, seed 1; default 1024)")
-    p.add_argument("--n-validation", type=integer(1), default=2**14,
-                   help="validation states (Sobol, seed 0; default 16384)")
-    p.add_argument("--eval-every", type=integer(1), default=5,
+    p.add_argument("--lr", type=positive_float, default=0.05, action=Given,
+                   help="Adam learning rate on theta (default 0.05)")
+    p.add_argument("--n-train", type=integer(1), default=1024, action=Given,
+                   help="training states (Sobol, seed 1; default 1024, with --rig 256)")
+    p.add_argument("--n-validation", type=integer(1), default=2**14, action=Given,
+                   help="validation states (Sobol, seed 0; default 16384, with --rig 4096)")
+    p.add_argument("--eval-every", type=integer(1), default=5, action=Given,
                    help="measure the train/validation held fractions every N steps (default 5)")
-    p.add_argument("--checkpoint-every", type=integer(1), default=1, help="checkpoint every N steps (default 1)")
+    p.add_argument("--checkpoint-every", type=integer(1), default=1, action=Given,
+                   help="checkpoint every N steps (default 1)")
+    add_rig(p, "runs the robust search (ripjax.search.robust) on it")
+    p.add_argument("--method", choices=("gradient", "cmaes"), default="gradient", action=Given,
+                   help="with --rig: gradient (Adam on the smooth surrogate) or cmaes (default gradient)")
+    p.add_argument("--budget", type=positive_float, default=60.0, metavar="SECONDS", action=Given,
+                   help="with --rig: wall-clock seconds for the search, compilation included (default 60)")
+    add_plants(p, 4, 100, what=" to train on")
+    p.add_argument("--validation-plants", type=integer(1), default=16, metavar="M", action=Given,
+                   help="with --rig: held-out plants (seed 0) for the result's robust_measures (default 16)")
     add_common(p)
 
 
@@ -135,9 +164,20 @@ def format_result_poles(poles_re_im) -> str:
     return format_poles(np.array([complex(re, im) for re, im in poles_re_im]), compact=True)
 
 
+RIG_ONLY = ("method", "budget", "plants", "plant_seed", "validation_plants")
+NOT_WITH_RIG = (("resume", "--resume"), ("checkpoint_every", "--checkpoint-every"), ("box", "--box"),
+                ("objective", "--objective"), ("arm_limit", "--arm-limit"), ("steps", "--steps"),
+                ("eval_every", "--eval-every"), ("seed", "--seed"), ("params", "--params"))
+VALIDATION_PLANT_SEED = 0
+"""The held-out plants of the result's robust_measures (rig_measures' default, as in docs/rig.md)."""
+
+
 def run(args) -> int:
     from ..search.gradient import SearchSettings, checkpoint_path
 
+    if getattr(args, "rig", None) is not None:
+        return _run_rig(args)
+    refuse_without_rig(args, *RIG_ONLY)
     out = check_out_file(args.out)
     ckpt = checkpoint_path(out)
     from ..search.space import DEFAULT_BOX
@@ -204,3 +244,115 @@ def _locked_run(args, settings, out: Path, ckpt: Path) -> dict:
             raise WriteError(f"cannot write {out} or its checkpoint {ckpt}: {exc.strerror or exc}") from exc
         except KeyboardInterrupt:
             raise CLIInterrupt(f"interrupted; {ckpt} holds the finished steps (continue with --resume)") from None
+
+
+# ----------------------------------------------------------------------------------------------
+# optimize --rig
+
+
+def _check_rig_options(args):
+    for dest, opt in NOT_WITH_RIG:
+        v = getattr(args, dest, None)
+        if given(args, dest) or (dest in ("resume", "box", "arm_limit", "params") and v not in (None, False)):
+            why = ("the robust search designs on Table 1 and samples the plants around it"
+                   if dest == "params" else "the robust search runs for --budget seconds without checkpoints"
+                   if dest in ("resume", "checkpoint_every", "steps", "eval_every") else
+                   "the robust search uses the default design box, the caught objective and no arm limit")
+            raise CLIError(f"{opt} does not apply with --rig ({why})")
+    if args.init == "random":
+        raise CLIError("--init random does not apply with --rig; give C1, C2 or four poles")
+    if args.method == "cmaes" and given(args, "lr"):
+        raise CLIError("--lr applies to --method gradient, not cmaes")
+    if args.plant_seed == VALIDATION_PLANT_SEED:
+        raise CLIError(f"--plant-seed {args.plant_seed} is the seed of the held-out plants of the result's "
+                       "robust_measures; train on other plants (default 100)")
+
+
+def _run_rig(args) -> int:
+    import numpy as np
+
+    from ..poles import resolve_poles
+    from ..search.space import poles_to_theta
+
+    out = check_out_file(args.out)
+    _check_rig_options(args)
+    args.dt = 1e-3
+    check_steps(args)
+    rig = load_rig_option(args)
+    n_train = args.n_train if given(args, "n_train") else 256
+    n_validation = args.n_validation if given(args, "n_validation") else 4096
+    with as_input_error():
+        init = resolve_poles(args.init)
+        theta0 = poles_to_theta(init.poles)
+    if out.exists() and not args.force:
+        raise CLIError(f"{out} already exists; pass --force to overwrite it")
+    created = make_parents(out)
+    try:
+        with FileLock(Path(f"{out}.lock"), out):
+            result = _rig_search(args, rig, np.asarray(theta0, float), init, n_train, n_validation, out)
+    except BaseException:
+        remove_empty(created)
+        raise
+    if not args.quiet:
+        m = result["robust_measures"]
+        print(f"poles: {format_result_poles(result['poles'])}")
+        print(f"K: {[round(k, 4) for k in result['K']]}")
+        print(f"held-out ({m['M']} plants, seed {m['seed']}, {m['n_states']} states): caught mean "
+              f"{m['caught_mean']:.3f}, worst plant {m['caught_worst']:.3f}, 10 % quantile {m['caught_q10']:.3f}; "
+              f"nominal plant {m['caught_nominal_rig']:.3f}; ideal loop {m['caught_ideal']:.3f}")
+        print(f"wrote {out}; use it with --poles optimized --optimized {out}")
+    return 0
+
+
+def _rig_search(args, rig, theta0, init, n_train, n_validation, out: Path) -> dict:
+    import jax
+    import numpy as np
+
+    from ..rig import _default_states, rig_measures, sample_plants
+    from ..search.checkpoint import write_json_atomic
+    from ..search.robust import run_robust_cmaes, run_robust_gradient
+    from ..search.space import theta_to_poles
+    from .output import command_line, precision
+
+    X = _default_states(n_train, seed=1)
+    plants = sample_plants(args.plants, rig.tolerance, seed=args.plant_seed)
+    if not args.quiet:
+        print(f"optimize --rig: {args.method} for {args.budget:g} s from {init.label} on {args.plants} plants "
+              f"(seed {args.plant_seed}) x {len(X)} states", file=sys.stderr)
+    common = dict(t_final=args.t_final, dt=args.dt, progress=not args.quiet)
+    try:
+        if args.method == "gradient":
+            found = run_robust_gradient(theta0, X, plants, args.budget, rig, lr=args.lr, **common)
+        else:
+            found = run_robust_cmaes(theta0, X, plants, args.budget, rig, **common)
+    except KeyboardInterrupt:
+        raise CLIInterrupt(f"interrupted; nothing was written to {out}") from None
+    theta = np.asarray(found["theta"], float)
+    poles = theta_to_poles(theta)
+    K = np.asarray(found["K"], float)
+    m = rig_measures(K, rig, M=args.validation_plants, seed=VALIDATION_PLANT_SEED, n_states=n_validation,
+                     t_final=args.t_final, dt=args.dt)
+    search = {k: v for k, v in found.items() if k not in ("theta", "K")}
+    result = json_safe({
+        "poles": [[float(z.real), float(z.imag)] for z in poles],
+        "K": K.tolist(),
+        "u_max": rig_u_max(rig),
+        "objective": "caught on the rig (mean over training plants)",
+        "rig": rig_record(rig),
+        "robust_measures": {**m, "rig": rig_record(rig)},
+        "method": found.get("method", args.method),
+        "init": init.label,
+        "theta": theta.tolist(),
+        "training": {"plants": args.plants, "plant_seed": args.plant_seed, "n_states": int(len(X)), "states_seed": 1,
+                     "budget_s": args.budget, "t_final": args.t_final, "dt": args.dt},
+        "search": search,
+        "precision": precision(),
+        "jax_version": jax.__version__,
+        "command": command_line(args),
+        "complete": True,
+    })
+    try:
+        write_json_atomic(out, result)
+    except OSError as exc:
+        raise WriteError(f"cannot write {out}: {exc.strerror or exc}") from exc
+    return result

@@ -35,8 +35,17 @@ __all__ = [
     "add_sim",
     "add_run_options",
     "add_poles",
+    "add_rig",
+    "add_plants",
+    "Given",
+    "given",
     "check_steps",
     "load_params",
+    "load_rig_option",
+    "rig_u_max",
+    "rig_record",
+    "json_safe",
+    "refuse_without_rig",
     "STATE_HELP",
 ]
 
@@ -206,9 +215,24 @@ def add_params(p: argparse.ArgumentParser) -> None:
                    "Table 1, ripjax/data/paper_params.toml)")
 
 
+class Given(argparse.Action):
+    """``store``, and remember that the user gave the option (``given(args, dest)``), so that an explicit
+    value can be told from the default (``--u-max`` over a rig profile's ``u_max``)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        namespace.given = set(getattr(namespace, "given", None) or ()) | {self.dest}
+
+
+def given(args, dest: str) -> bool:
+    """Whether the option stored in ``dest`` was on the command line (options added with ``action=Given``)."""
+    return dest in (getattr(args, "given", None) or ())
+
+
 def add_u_max(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--u-max", type=parse_u_max, default=None, metavar="VOLTS",
-                   help="clip the motor voltage to [-VOLTS, VOLTS], or 'none' (default: none, as in the paper)")
+    p.add_argument("--u-max", type=parse_u_max, default=None, metavar="VOLTS", action=Given,
+                   help="clip the motor voltage to [-VOLTS, VOLTS], or 'none' (default: none, as in the paper; "
+                        "with --rig the profile's u_max, and an explicit --u-max overrides the profile's)")
 
 
 def add_sim(p: argparse.ArgumentParser, t_final: float = 5.0) -> None:
@@ -236,6 +260,88 @@ def add_poles(p: argparse.ArgumentParser, default: str = "C1 and C2", repeat: bo
                        help=f"{POLES_HELP}; repeat to compare (default: {default})")
     else:
         p.add_argument("--poles", metavar="POLES", help=f"{POLES_HELP} (default: {default})")
+
+
+RIG_HELP = ("simulate the sampled rig instead of the continuous ideal loop: a TOML rig profile (keys Ts, "
+            "counts_per_rev, omega_c, u_max, delay, tolerance; see docs/rig.md) or 'default' (1 ms, 2048 "
+            "counts/rev, 50 rad/s rate filter, 10 V, no delay, 10 %% tolerance). The voltage limit is then the "
+            "profile's u_max unless --u-max is given, which overrides it. Default: the ideal loop")
+
+
+def add_rig(p: argparse.ArgumentParser, what: str = "") -> None:
+    """``--rig FILE|default`` (read and checked by :func:`load_rig_option`, before any work)."""
+    p.add_argument("--rig", metavar="FILE|default", default=None, help=RIG_HELP + (f"; {what}" if what else ""))
+
+
+def add_plants(p: argparse.ArgumentParser, default_m: int, default_seed: int = 0, what: str = "") -> None:
+    """``--plants M`` and ``--plant-seed S``: the plants drawn within the rig's tolerance (only with --rig)."""
+    p.add_argument("--plants", type=integer(1), default=default_m, metavar="M", action=Given,
+                   help=f"with --rig: plants drawn within the profile's tolerance around the nominal plant{what} "
+                        f"(default {default_m})")
+    p.add_argument("--plant-seed", type=integer(0), default=default_seed, metavar="S", action=Given,
+                   help=f"with --rig: seed of those plants (default {default_seed})")
+
+
+def refuse_without_rig(args, *dests) -> None:
+    """Options that mean something only with --rig are refused without it (one line)."""
+    if getattr(args, "rig", None) is not None:
+        return
+    for d in dests:
+        if given(args, d):
+            raise CLIError(f"--{d.replace('_', '-')} needs --rig (it applies to the sampled rig's plants only)")
+
+
+def load_rig_option(args):
+    """The :class:`ripjax.rig.RigProfile` of ``--rig`` (``None`` without it), with an explicit ``--u-max``
+    in place of the profile's, checked against ``--dt`` and ``--t-final``: every problem is one line,
+    before any work."""
+    text = getattr(args, "rig", None)
+    if text is None:
+        return None
+    from ..rig import DEFAULT_RIG, load_rig
+
+    text = str(text)
+    if not text.strip():
+        raise CLIError("--rig needs a TOML rig profile file or 'default', got ''")
+    rig = DEFAULT_RIG if text.strip().lower() == "default" else load_rig(text)
+    if given(args, "u_max"):
+        rig = rig.replace(u_max=math.inf if args.u_max is None else args.u_max)
+    dt = getattr(args, "dt", 1e-3)
+    ratio = rig.Ts / dt
+    n_sub = int(round(ratio))
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-6 * max(1.0, ratio):
+        raise CLIError(f"--rig: the sample period Ts = {rig.Ts:g} s must be a whole multiple of --dt {dt:g} s, "
+                       f"got Ts/dt = {ratio:.6g}")
+    t_final = getattr(args, "t_final", None)
+    if t_final is not None:
+        n = check_steps(args) if hasattr(args, "dt") else int(round(t_final / dt))
+        if n % n_sub:
+            raise CLIError(f"--t-final {t_final:g} s must be a whole number of rig samples Ts = {rig.Ts:g} s, "
+                           f"got t_final/Ts = {t_final / rig.Ts:.6g}")
+    return rig
+
+
+def rig_u_max(rig):
+    """The voltage limit of ``rig`` as the CLI writes it: ``None`` for none (inf)."""
+    return None if math.isinf(rig.u_max) else float(rig.u_max)
+
+
+def rig_record(rig) -> dict:
+    """``rig.to_dict()`` for JSON (``u_max`` ``None`` where there is no limit)."""
+    d = rig.to_dict()
+    d["u_max"] = rig_u_max(rig)
+    return d
+
+
+def json_safe(obj):
+    """``obj`` with every non-finite float as ``None`` (strict JSON has no inf or NaN)."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 # ----------------------------------------------------------------------------------------------

@@ -3,7 +3,18 @@
 from __future__ import annotations
 
 from .controllers import gains, note_limits, pole_sets
-from .options import STATE_HELP, add_poles, add_run_options, check_steps, load_params, parse_state
+from .options import (
+    STATE_HELP,
+    add_poles,
+    add_rig,
+    add_run_options,
+    check_steps,
+    load_params,
+    load_rig_option,
+    parse_state,
+    rig_record,
+    rig_u_max,
+)
 from .output import OutputFolder, check_out_folder, progress_bar, record, save_figure, write_csv
 
 NAME = "simulate"
@@ -11,9 +22,17 @@ HELP = "simulate closed loops and plot their responses (cf. Figs. 12, 14)"
 EPILOG = """examples:
   ripjax simulate --poles C2 --x0 0,0.5,0,0 --out runs/c2
   ripjax simulate --poles C1 --poles C2 --x0 0,0.3,0,0 --x0 0,0.6,0,0 --u-max 10 --out runs/fig14
+  ripjax simulate --poles C2 --x0 0,0.3,0,0 --rig default --t-final 2 --out runs/c2_rig
 writes trajectory_<controller>.csv (t, x1..x4, u and the status held/fell/blew_up of every row; one file
 per controller and start), response.png (arm angle, pendulum angle and voltage against time, as in
-Figs. 12 and 14), run.json and params.toml."""
+Figs. 12 and 14), run.json and params.toml.
+With --rig: the sampled rig loop on the nominal plant (--params); u_V is the held input, the CSVs gain
+theta1_rad, theta2_rad (encoder readings), v1_rad_per_s, v2_rad_per_s (rate estimates) and u_command_V
+(the law's output) on the sample rows, the verdicts are the rig's, and rig_response.png shows measured
+against true angles, estimated against true rates and the held voltage, with zooms on the start."""
+
+RIG_COLUMNS = ["theta1_rad", "theta2_rad", "v1_rad_per_s", "v2_rad_per_s", "u_command_V"]
+"""Added with --rig: the controller's variables on the sample rows (t = k Ts), empty on the others."""
 
 COLUMNS = ["t_s", "x1_rad", "x2_rad", "x3_rad_per_s", "x4_rad_per_s", "u_V", "status"]
 STATUS = ("held", "fell", "blew_up")
@@ -24,6 +43,7 @@ def add_arguments(p) -> None:
     add_poles(p)
     p.add_argument("--x0", action="append", metavar="X1,X2,X3,X4",
                    help=f"initial state ({STATE_HELP}); repeat for several starts (default: 0,0.3,0,0)")
+    add_rig(p, "simulates the nominal plant (--params) on the rig and adds rig_response.png")
     add_run_options(p)
 
 
@@ -53,9 +73,12 @@ def run(args) -> int:
     controllers = pole_sets(args.poles or ["C1", "C2"], args)
     starts = [parse_state(s) for s in (args.x0 or ["0,0.3,0,0"])]
     check_steps(args)
+    rig = load_rig_option(args)
     check_out_folder(args.out, args.force)
-    note_limits(controllers, args.u_max)
+    note_limits(controllers, args.u_max if rig is None else rig_u_max(rig))
     K = gains(controllers, params)
+    if rig is not None:
+        return _run_rig(args, params, controllers, starts, K, rig)
 
     from ..closed_loop import simulate
     from ..metrics import HELD, settled_mask, settling_time
@@ -96,15 +119,95 @@ def run(args) -> int:
         files.append("response.png")
         record(out, args, params, settings, controllers, K, files=files, results=results)
 
-    if not args.quiet:
-        for r in results.values():
-            text = verdict_text({"verdict": r["verdict"], "event_time_s": r["event_time_s"]})
-            settle = r["settling_time_2pct_s"]
-            if not r["fell"]:
-                text += ", caught" if r["caught"] else f", not caught (not home by t_f = {args.t_final:g} s)"
-                text += (f", settles (2 %) in {settle:.2f} s" if settle is not None
-                         else f", not settled (2 %) by t_f = {args.t_final:g} s")
-            print(f"{r['controller']} from {r['x0']}: MP = {r['MP_rad']:.4f} rad, "
-                  f"peak |u| = {r['peak_abs_u_V']:.2f} V, {text}")
-        print(f"wrote {len(files) + 2} files to {args.out}")
+    _summary(args, results, files)
+    return 0
+
+
+def _summary(args, results, files, where="") -> None:
+    if args.quiet:
+        return
+    for r in results.values():
+        text = verdict_text({"verdict": r["verdict"], "event_time_s": r["event_time_s"]})
+        settle = r["settling_time_2pct_s"]
+        if not r["fell"]:
+            text += ", caught" if r["caught"] else f", not caught (not home by t_f = {args.t_final:g} s)"
+            text += (f", settles (2 %) in {settle:.2f} s" if settle is not None
+                     else f", not settled (2 %) by t_f = {args.t_final:g} s")
+        print(f"{r['controller']} from {r['x0']}{where}: MP = {r['MP_rad']:.4f} rad, "
+              f"peak |u| = {r['peak_abs_u_V']:.2f} V, {text}")
+    print(f"wrote {len(files) + 2} files to {args.out}")
+
+
+def rig_title(rig) -> str:
+    """``rig: Ts = 1 ms, 2048 counts/rev, ω_c = 50 rad/s, |u| ≤ 10 V`` (and the delay when there is one)."""
+    import math
+
+    limit = "no voltage limit" if math.isinf(rig.u_max) else f"|u| ≤ {rig.u_max:g} V"
+    delay = ", one-sample delay" if rig.delay else ""
+    return (f"rig: Ts = {rig.Ts * 1e3:g} ms, {rig.counts_per_rev} counts/rev, ω_c = {rig.omega_c:g} rad/s, "
+            f"{limit}{delay}")
+
+
+def _run_rig(args, params, controllers, starts, K, rig) -> int:
+    """simulate --rig: the sampled loop on the nominal plant (rig_trace), verdicts from rig_verdicts."""
+    import math
+
+    import numpy as np
+
+    from ..closed_loop import VERDICTS
+    from ..metrics import HELD, settling_time
+    from ..rig import rig_trace, rig_verdicts
+    from ..viz.plots import plot_responses
+    from ..viz.rig_plots import RigRun, plot_rig_response
+
+    u_max = rig_u_max(rig)
+    settings = {"x0": starts, "u_max": u_max, "t_final": args.t_final, "dt": args.dt, "loop": "rig",
+                "rig": rig_record(rig)}
+    n_sub = int(round(rig.Ts / args.dt))
+    X = np.asarray(starts, dtype=np.float64)
+    trajs, files, results, rig_runs = {}, [], {}, []
+    with OutputFolder(args.out, args.force) as out:
+        with progress_bar(args, len(controllers), "simulate", unit="controller") as bar:
+            for c in controllers:
+                tr = rig_trace(K[c.label], X, rig=rig, params=params, t_final=args.t_final, dt=args.dt)
+                v = rig_verdicts(K[c.label], X, rig=rig, params=params, t_final=args.t_final, dt=args.dt)
+                digits = 8 if tr.x.dtype == np.float32 else 12
+                t = np.asarray(tr.t, dtype=np.float64)
+                runs = []
+                for k, x0 in enumerate(starts):
+                    x, u = np.asarray(tr.x[k], dtype=np.float64), np.asarray(tr.u_t[k], dtype=np.float64)
+                    runs.append((x, u))
+                    code, ev = int(v.verdict[k]), float(v.event_time[k])
+                    ev = None if math.isnan(ev) else ev
+                    status = np.where(t >= (np.inf if ev is None else ev), STATUS[code], STATUS[HELD])
+                    sample = np.full((t.size, len(RIG_COLUMNS)), np.nan)
+                    rows_k = np.arange(tr.t_k.size) * n_sub
+                    sample[rows_k] = np.column_stack([tr.theta[k], tr.v[k], tr.u_command[k]])
+                    name = f"trajectory_{c.slug}.csv" if len(starts) == 1 else f"trajectory_{c.slug}_x0-{k + 1}.csv"
+                    write_csv(out.path(name), COLUMNS + RIG_COLUMNS,
+                              ([*(f"{val:.{digits}g}" for val in row), s,
+                                *("" if np.isnan(val) else f"{val:.{digits}g}" for val in srow)]
+                               for row, s, srow in zip(np.column_stack([t, x, u]), status, sample, strict=True)))
+                    files.append(name)
+                    held = code == HELD
+                    settle = settling_time(t, x) if held else None
+                    results[name] = {"controller": c.label, "x0": x0, "MP_rad": float(v.mp[k]),
+                                     "verdict": VERDICTS[code], "caught": bool(v.caught[k]), "fell": not held,
+                                     "event_time_s": ev, "peak_abs_u_V": float(v.peak_u[k]),
+                                     "settling_time_2pct_s": settle}
+                    words = verdict_text({"verdict": VERDICTS[code], "event_time_s": ev})
+                    if held:
+                        words += ", caught" if v.caught[k] else ", not caught"
+                    rig_runs.append(RigRun(f"{c.label} from x(0) = [{', '.join(f'{a:g}' for a in x0)}]: {words}",
+                                           tr.t_k, tr.theta[k], tr.v[k], tr.u[k], t, x))
+                trajs[c.label] = runs
+                bar.update(1)
+        titles = [f"x(0) = [{', '.join(f'{a:g}' for a in x0)}]" for x0 in starts]
+        fig = plot_responses(t, trajs, titles, title=f"Rig responses, true state ({rig_title(rig)})", u_max=u_max)
+        save_figure(fig, out.path("response.png"), args, settings)
+        fig = plot_rig_response(rig_runs, rig=rig, title=f"What the controller sees and does ({rig_title(rig)})")
+        save_figure(fig, out.path("rig_response.png"), args, settings)
+        files += ["response.png", "rig_response.png"]
+        record(out, args, params, settings, controllers, K, files=files, results=results)
+    _summary(args, results, files, where=" on the rig")
     return 0

@@ -5,7 +5,19 @@ from __future__ import annotations
 import math
 
 from .controllers import gains, note_limits, pole_sets
-from .options import STATE_HELP, CLIError, add_poles, add_run_options, check_steps, integer, load_params
+from .options import (
+    STATE_HELP,
+    CLIError,
+    add_poles,
+    add_rig,
+    add_run_options,
+    check_steps,
+    integer,
+    load_params,
+    load_rig_option,
+    rig_record,
+    rig_u_max,
+)
 from .output import OutputFolder, check_out_folder, progress_bar, record, save_figure, write_csv
 
 NAME = "sweep"
@@ -16,7 +28,9 @@ EPILOG = """examples:
   ripjax sweep --poles C2 --axis x1 x2 --range -3 3 -1.5 1.5 --points 101 81 --out sweeps/region
 writes sweep.csv (MP of every start), sweep.png (1-D: MP against the start with the MP = pi line;
 2-D: MP as colour with the MP = pi contour), run.json and params.toml.
-The other state components start at 0.  MP >= pi means the pendulum fell."""
+The other state components start at 0.  MP >= pi means the pendulum fell.
+With --rig (e.g. --rig default): the same grid and columns, the verdicts of the sampled rig loop on the
+nominal plant (ripjax.rig.rig_verdicts)."""
 
 AXES = ("x1", "x2", "x3", "x4")
 UNITS = {"x1": "rad", "x2": "rad", "x3": "rad/s", "x4": "rad/s"}
@@ -31,6 +45,7 @@ def add_arguments(p) -> None:
     p.add_argument("--range", nargs="+", type=float, metavar="LO HI", help="LO HI for each axis (default: -1 1 each)")
     p.add_argument("--points", nargs="+", type=integer(2), metavar="N",
                    help="grid points per axis, at least 2 (default: 201 for one axis, 61 61 for two)")
+    add_rig(p, "the verdicts are those of the rig loop on the nominal plant (--params)")
     add_run_options(p)
 
 
@@ -78,9 +93,19 @@ def run(args) -> int:
     controllers = pole_sets(args.poles or ["C1", "C2"], args)
     grids = grid(args)
     check_steps(args)
+    rig = load_rig_option(args)
     check_out_folder(args.out, args.force)
-    note_limits(controllers, args.u_max)
+    u_max = args.u_max if rig is None else rig_u_max(rig)
+    note_limits(controllers, u_max)
     K = gains(controllers, params)
+    if rig is None:
+        def run_verdicts(Kc):
+            return verdicts(Kc, x0, params=params, t_final=args.t_final, dt=args.dt, u_max=args.u_max)
+    else:
+        from ..rig import rig_verdicts
+
+        def run_verdicts(Kc):
+            return rig_verdicts(Kc, x0, rig=rig, params=params, t_final=args.t_final, dt=args.dt)
     values = [np.linspace(lo, hi, n) for _, lo, hi, n in grids]
     names = [g[0] for g in grids]
     if len(grids) == 1:
@@ -88,17 +113,21 @@ def run(args) -> int:
     else:
         X, Y = np.meshgrid(values[0], values[1])  # (ny, nx)
         x0 = axis_states(names[0], X.ravel()) + axis_states(names[1], Y.ravel())
-    limit = "no voltage limit" if args.u_max is None else f"|u| ≤ {args.u_max:g} V"
+    limit = "no voltage limit" if u_max is None else f"|u| ≤ {u_max:g} V"
     settings = {"axes": names, "range": [[g[1], g[2]] for g in grids], "points": [g[3] for g in grids],
-                "u_max": args.u_max, "t_final": args.t_final, "dt": args.dt, "other_states": 0.0}
+                "u_max": u_max, "t_final": args.t_final, "dt": args.dt, "other_states": 0.0}
+    if rig is not None:
+        from .simulate import rig_title
+
+        limit = rig_title(rig)
+        settings.update(loop="rig", rig=rig_record(rig))
 
     with OutputFolder(args.out, args.force) as out:
         # MP, held and caught (held and back home at t_f) from one batched verdicts call per controller
         results_v = []
         with progress_bar(args, x0.shape[0] * len(controllers), "sweep") as bar:
             for c in controllers:
-                results_v.append(verdicts(K[c.label], x0, params=params, t_final=args.t_final, dt=args.dt,
-                                          u_max=args.u_max))
+                results_v.append(run_verdicts(K[c.label]))
                 bar.update(x0.shape[0])
         mp = np.stack([v.mp for v in results_v]).astype(np.float64)
         fell = mp >= FAIL_ANGLE
@@ -145,7 +174,8 @@ def run(args) -> int:
     if not args.quiet:
         for c in controllers:
             r = results[c.label]
-            line = f"{c.label}: held {r['held_starts']}/{r['starts']} starts, caught {r['caught_starts']}"
+            where = "" if rig is None else " on the rig"
+            line = f"{c.label}{where}: held {r['held_starts']}/{r['starts']} starts, caught {r['caught_starts']}"
             if "held_interval_around_0" in r:
                 iv, cv = r["held_interval_around_0"], r["caught_interval_around_0"]
                 line += (f"; held interval around 0: [{iv[0]:.4g}, {iv[1]:.4g}] {UNITS[names[0]]}" if iv
