@@ -1,20 +1,33 @@
-"""Robust search on the rig: maximise the mean smooth "caught" indicator over training plants and states
-of the sampled rig loop (:mod:`ripjax.rig`), by forward-mode gradients and Adam, against CMA-ES on the hard
-caught fraction at the same wall-clock.
+"""Robust search on the rig: maximise a plant-robust caught fraction of the sampled rig loop
+(:mod:`ripjax.rig`) over training plants and states, by forward-mode gradients and Adam, against CMA-ES
+on the hard caught fraction at the same wall-clock.
 
-Gradients through the rig: the encoder's ``round`` has zero derivative almost everywhere, so the rig
+**What is maximised** (:class:`PlantAggregate`): for each training plant ``m`` the caught fraction
+``c_m`` over the training starts; then ``(1 - w) mean_m c_m + w CVaR_f(c)``, where ``CVaR_f`` is the
+mean of the worst ``f`` share of the plants (default ``w = 0.5``, ``f = 0.25``).  The plain mean
+(``w = 0``) lets a design trade its worst plants for its best ones: trained that way on 4 plants, the
+best mean design caught 0.35 of the starts on its worst held-out plant (a plant with a weak motor, -7 %
+Km, and a stiff arm spring, +10 % Kf, on which its slow arm pole slowed to -0.83 and the arm was not
+home by 5 s).
+
+**Gradients through the rig:** the encoder's ``round`` has zero derivative almost everywhere, so the rig
 quantises with the straight-through estimate ``x + stop_gradient(q round(x/q) - x)`` (value quantised,
 derivative of the identity); the voltage limit uses the smooth corners of the surrogate
 (:func:`ripjax.closed_loop.smooth_clip`, width ``sat_width``); the per-run indicator is the surrogate's
 ``p_held * p_settled`` (:mod:`ripjax.search.surrogate`), the soft MP reduced with one log-sum-exp term
-per sample.  Per-run gradients are clipped at their 90th-percentile norm
-(:func:`ripjax.search.gradient.robust_mean_gradient`).  This is an estimate of the gradient of a
-piecewise-constant (in K) objective, not its derivative.
+per sample.  Per-run gradients are clipped at their 90th-percentile norm (as
+:func:`ripjax.search.gradient.robust_mean_gradient`), then weighted as the aggregate weights the runs
+(the worst-plant set is the one the current surrogate values pick, constant between switches).  This
+is an estimate of the gradient of a piecewise-constant (in K) objective, not its derivative; the
+iterate kept is the one with the best *hard* training objective, measured every ``eval_every`` steps
+inside the search's wall-clock.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 import time
 
 import jax
@@ -23,27 +36,82 @@ import numpy as np
 
 from .. import _checks
 from ..closed_loop import make_loop
+from ..errors import InputError
 from ..linearize import linearize
 from ..params import PAPER_PARAMS
 from ..rig import DEFAULT_RIG, RigProfile, _rig_consts, _rig_rollout, rig_verdicts
-from .gradient import gain_from_theta, robust_mean_gradient
+from .gradient import gain_from_theta
 from .space import DEFAULT_BOX
 from .surrogate import SoftMPReduction, SurrogateConfig, settled_probability, success_probability
 
-__all__ = ["make_rig_value_and_grad", "run_robust_gradient", "run_robust_cmaes", "rig_hard_caught"]
+__all__ = ["PlantAggregate", "DEFAULT_AGGREGATE", "make_rig_value_and_grad", "rig_caught_per_plant",
+           "rig_hard_caught", "run_robust_gradient", "run_robust_cmaes"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantAggregate:
+    """``(1 - worst_weight) * mean + worst_weight * (mean of the worst worst_fraction of plants)``."""
+
+    worst_weight: float = 0.5
+    worst_fraction: float = 0.25
+
+    def __post_init__(self):
+        for name, lo_ok in (("worst_weight", True), ("worst_fraction", False)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or math.isnan(float(v)):
+                raise InputError(f"{name} must be a number, got {v!r}")
+            v = float(v)
+            if not ((0.0 <= v) if lo_ok else (0.0 < v)) or v > 1.0:
+                raise InputError(f"{name} must be in {'[0, 1]' if lo_ok else '(0, 1]'}, got {v!r}")
+            object.__setattr__(self, name, v)
+
+    def n_worst(self, M: int) -> int:
+        return max(1, min(M, int(round(self.worst_fraction * M))))
+
+    def weights(self, per_plant):
+        """Weights (M,), summing to 1, that :meth:`__call__` gives each plant (the worst set by value)."""
+        per_plant = jnp.asarray(per_plant)
+        M = per_plant.shape[-1]
+        k = self.n_worst(M)
+        rank = jnp.argsort(jnp.argsort(per_plant, axis=-1), axis=-1)  # 0 = worst
+        return (1.0 - self.worst_weight) / M + self.worst_weight * (rank < k) / k
+
+    def __call__(self, per_plant):
+        return jnp.sum(self.weights(per_plant) * jnp.asarray(per_plant), axis=-1)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+DEFAULT_AGGREGATE = PlantAggregate()
+MEAN = PlantAggregate(worst_weight=0.0)
+"""The plain mean over plants."""
+
+
+def _n_plants(plants) -> int:
+    m = np.asarray(plants.m)
+    if m.ndim != 1:
+        raise InputError("plants must be a batch from ripjax.rig.sample_plants (leaves of shape (M,))")
+    return int(m.shape[0])
 
 
 def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final=5.0, dt=1e-3,
                             config: SurrogateConfig | None = None, tau=0.15, softness=0.25, sat_width=0.5,
-                            grad_clip_quantile=0.9):
-    """``f(theta) -> (grad, surrogate)``: the mean over plants x starts of ``p_caught`` on the rig, jitted."""
+                            grad_clip_quantile=0.9, aggregate: PlantAggregate = MEAN):
+    """``f(theta) -> (grad, surrogate)``: ``aggregate`` over plants of the mean over starts of the rig's
+    smooth caught indicator, and an estimate of its gradient (exact for a very fine encoder and
+    ``grad_clip_quantile=None``), jitted."""
     config = SurrogateConfig() if config is None else config
+    if not isinstance(aggregate, PlantAggregate):
+        raise InputError(f"aggregate must be a ripjax.search.robust.PlantAggregate, got {type(aggregate).__name__}")
     lin = linearize(PAPER_PARAMS)
     n_sub = rig.substeps(dt)
     n = _checks.n_steps(t_final, dt)
     n_samples = n // n_sub
     dtype = jnp.result_type(float)
     X = jnp.asarray(X, dtype)
+    _n_plants(plants)  # a batch of plants, or a one-line error
+    N = X.shape[0]
     plants = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), plants)
     rc = _rig_consts(rig, dtype)
     red = SoftMPReduction(config.beta, config.eps, config.fall_angle)
@@ -58,86 +126,118 @@ def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final
             return success_probability(out.soft_mp, config.threshold, tau) * settled_probability(
                 out.x_final, loop.x_ref, softness)
 
-        P = jax.vmap(lambda p: jax.vmap(lambda x: one(p, x))(X))(plants)
-        P = P.reshape(-1)
-        return P, jnp.mean(P)
+        P = jax.vmap(lambda p: jax.vmap(lambda x: one(p, x))(X))(plants)  # (M, N)
+        return P.reshape(-1), P
 
     jac = jax.jacfwd(per_run, has_aux=True)
 
     def f(theta):
-        J, sur = jac(theta)
-        return robust_mean_gradient(J, grad_clip_quantile), sur
+        J, P = jac(theta)
+        J = jnp.where(jnp.isfinite(J), J, 0.0)
+        if grad_clip_quantile is not None:
+            norm = jnp.sqrt(jnp.sum(J * J, axis=1) + 1e-30)
+            J = J * jnp.minimum(1.0, jnp.quantile(norm, grad_clip_quantile) / norm)[:, None]
+        per_plant = jnp.mean(P, axis=1)
+        w = jax.lax.stop_gradient(aggregate.weights(per_plant))  # (M,)
+        run_w = jnp.repeat(w / N, N)
+        return jnp.sum(J * run_w[:, None], axis=0), aggregate(per_plant)
 
     return jax.jit(f)
 
 
+def rig_caught_per_plant(K, X, plants, rig=DEFAULT_RIG, t_final=5.0, dt=1e-3) -> np.ndarray:
+    """The hard caught fraction over the starts ``X``, per plant of ``plants``: (M,)."""
+    M = _n_plants(plants)
+    return rig_verdicts(K, X, rig=rig, params=plants, t_final=t_final, dt=dt).caught.reshape(M, -1).mean(axis=1)
+
+
 def rig_hard_caught(K, X, plants, rig=DEFAULT_RIG, t_final=5.0, dt=1e-3) -> float:
     """The hard caught fraction over plants x starts on the rig."""
-    return float(np.mean(rig_verdicts(K, X, rig=rig, params=plants, t_final=t_final, dt=dt).caught))
+    return float(np.mean(rig_caught_per_plant(K, X, plants, rig, t_final, dt)))
 
 
 def _gain(theta, lin):
     return np.asarray(gain_from_theta(jnp.asarray(theta), PAPER_PARAMS, DEFAULT_BOX, lin))
 
 
+def _hard(theta, lin, X, plants, rig, t_final, dt, aggregate):
+    c = rig_caught_per_plant(_gain(theta, lin), X, plants, rig, t_final, dt)
+    return float(aggregate(c)), float(c.mean()), float(c.min())
+
+
 def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05, t_final=5.0, dt=1e-3,
+                        aggregate: PlantAggregate = DEFAULT_AGGREGATE, X_grad=None, eval_every=5,
                         progress=False) -> dict:
-    """Adam ascent on the rig surrogate until ``budget_s`` seconds of compute (compilation included)."""
+    """Adam ascent on the rig surrogate for ``budget_s`` seconds of compute (compilation and the hard
+    evaluations included).  Gradients from the starts ``X_grad`` (default ``X``) x ``plants``; every
+    ``eval_every`` steps the iterate's hard ``aggregate`` on ``X`` x ``plants`` is measured and the best
+    such iterate is returned."""
+    import optax
+
     lin = linearize(PAPER_PARAMS)
     t0 = time.perf_counter()
-    f = make_rig_value_and_grad(X, plants, rig, t_final=t_final, dt=dt)
-    theta = np.asarray(theta0, float)
-    m = np.zeros_like(theta)
-    v = np.zeros_like(theta)
-    b1, b2 = 0.9, 0.999
-    history, best = [], (-1.0, theta.copy())
+    f = make_rig_value_and_grad(X if X_grad is None else X_grad, plants, rig, t_final=t_final, dt=dt,
+                                aggregate=aggregate)
+    opt = optax.adam(lr)
+    theta = jnp.asarray(theta0, jnp.result_type(float))
+    state = opt.init(theta)
+    history = []
+    best = (-1.0, np.asarray(theta0, float), None)
     k = 0
-    while time.perf_counter() - t0 < budget_s:
-        g, sur = f(jnp.asarray(theta))
-        g = np.asarray(g, float)
-        sur = float(sur)
-        if sur > best[0]:
-            best = (sur, theta.copy())
-        history.append({"step": k, "wall_s": time.perf_counter() - t0, "surrogate": sur})
-        if progress:
-            print(f"  grad step {k}: surrogate {sur:.4f} ({history[-1]['wall_s']:.0f} s)", flush=True)
-        if not np.all(np.isfinite(g)):
-            g = np.where(np.isfinite(g), g, 0.0)
+    while True:
+        wall = time.perf_counter() - t0
+        if wall >= budget_s:
+            break
+        entry = {"step": k, "wall_s": wall}
+        if k % eval_every == 0:
+            h, mean, worst = _hard(theta, lin, X, plants, rig, t_final, dt, aggregate)
+            entry.update(train_hard=h, train_mean=mean, train_worst=worst)
+            if h > best[0]:
+                best = (h, np.asarray(theta, float), k)
+        g, sur = f(theta)
+        entry["surrogate"] = float(sur)
+        history.append(entry)
+        if progress and "train_hard" in entry:
+            print(f"  grad step {k}: surrogate {entry['surrogate']:.4f}, hard {entry['train_hard']:.4f} "
+                  f"({wall:.0f} s)", flush=True)
+        updates, state = opt.update(-g, state)  # ascent
+        theta = optax.apply_updates(theta, updates)
         k += 1
-        m = b1 * m + (1 - b1) * g
-        v = b2 * v + (1 - b2) * g * g
-        theta = theta + lr * (m / (1 - b1**k)) / (np.sqrt(v / (1 - b2**k)) + 1e-8)  # ascent
-    theta_best = best[1]
-    return {"method": "gradient (Adam, forward mode, straight-through quantiser)", "theta": theta_best.tolist(),
-            "K": _gain(theta_best, lin).tolist(), "steps": k, "wall_s": time.perf_counter() - t0,
-            "best_surrogate": best[0], "history": history}
+    return {"method": "gradient (Adam, forward mode, straight-through quantiser)", "theta": best[1].tolist(),
+            "K": _gain(best[1], lin).tolist(), "steps": k, "best_step": best[2], "wall_s": time.perf_counter() - t0,
+            "best_train_hard": best[0], "aggregate": aggregate.to_dict(), "lr": lr, "history": history}
 
 
 def run_robust_cmaes(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, popsize=8, sigma0=0.5, seed=1,
-                     t_final=5.0, dt=1e-3, progress=False) -> dict:
-    """CMA-ES on the hard caught fraction of the same plants x starts, for ``budget_s`` seconds."""
+                     t_final=5.0, dt=1e-3, aggregate: PlantAggregate = DEFAULT_AGGREGATE, progress=False) -> dict:
+    """CMA-ES on the hard ``aggregate`` of the same plants x starts, for ``budget_s`` seconds."""
     import cma
 
     lin = linearize(PAPER_PARAMS)
     t0 = time.perf_counter()
 
     def score(theta):
-        return rig_hard_caught(_gain(theta, lin), X, plants, rig, t_final, dt)
+        return _hard(theta, lin, X, plants, rig, t_final, dt, aggregate)
 
-    best_theta, best = np.asarray(theta0, float), score(theta0)
+    s0 = score(theta0)
+    best_theta, best = np.asarray(theta0, float), s0
     es = cma.CMAEvolutionStrategy(list(theta0), sigma0, {"popsize": popsize, "seed": seed, "verbose": -9})
-    evals, history = 1, []
+    evals = 1
+    history = [{"evals": 1, "wall_s": time.perf_counter() - t0, "train_hard": s0[0], "train_mean": s0[1],
+                "train_worst": s0[2]}]
     while time.perf_counter() - t0 < budget_s:
         cands = es.ask()
         vals = [score(c) for c in cands]
         evals += len(cands)
-        es.tell(cands, [-v for v in vals])
-        i = int(np.argmax(vals))
-        if vals[i] > best:
+        es.tell(cands, [-v[0] for v in vals])
+        i = int(np.argmax([v[0] for v in vals]))
+        if vals[i][0] > best[0]:
             best, best_theta = vals[i], np.asarray(cands[i], float)
-        history.append({"evals": evals, "wall_s": time.perf_counter() - t0, "train_hard": best})
+        history.append({"evals": evals, "wall_s": time.perf_counter() - t0, "train_hard": best[0],
+                        "train_mean": best[1], "train_worst": best[2]})
         if progress:
-            print(f"  cma-es {evals} evals: best {best:.4f} ({history[-1]['wall_s']:.0f} s)", flush=True)
+            print(f"  cma-es {evals} evals: best {best[0]:.4f} ({history[-1]['wall_s']:.0f} s)", flush=True)
     return {"method": "CMA-ES (hard caught on the rig)", "theta": best_theta.tolist(),
-            "K": _gain(best_theta, lin).tolist(),
-            "evals": evals, "wall_s": time.perf_counter() - t0, "best_train_hard": best, "history": history}
+            "K": _gain(best_theta, lin).tolist(), "evals": evals, "wall_s": time.perf_counter() - t0,
+            "best_train_hard": best[0], "aggregate": aggregate.to_dict(), "popsize": popsize, "sigma0": sigma0,
+            "seed": seed, "history": history}

@@ -1,0 +1,89 @@
+"""The robust search on the rig (ripjax.search.robust): the plant aggregate, its gradient against finite
+differences, the hard scores against rig_verdicts, and the searches' bookkeeping on a tiny problem."""
+
+import numpy as np
+import pytest
+
+import ripjax
+from ripjax.errors import InputError
+from ripjax.rig import DEFAULT_RIG, RigProfile, rig_verdicts, sample_plants
+from ripjax.search.robust import (
+    DEFAULT_AGGREGATE,
+    PlantAggregate,
+    make_rig_value_and_grad,
+    rig_caught_per_plant,
+    run_robust_cmaes,
+    run_robust_gradient,
+)
+from ripjax.search.space import poles_to_theta
+
+
+def test_aggregate_is_mean_blended_with_the_worst_share():
+    c = np.array([0.7, 0.2, 0.9, 0.5, 0.6, 0.1, 0.8, 0.4])
+    agg = PlantAggregate(worst_weight=0.5, worst_fraction=0.25)  # the worst 2 of 8: 0.1, 0.2
+    assert float(agg(c)) == pytest.approx(0.5 * c.mean() + 0.5 * 0.15)
+    w = np.asarray(agg.weights(c))
+    assert w.sum() == pytest.approx(1.0)
+    assert w[5] == w[1] > w[0] == w[2]
+    assert float(PlantAggregate(worst_weight=0.0)(c)) == pytest.approx(c.mean())
+    assert float(PlantAggregate(worst_weight=1.0, worst_fraction=1e-3)(c)) == pytest.approx(0.1)  # the worst plant
+    assert DEFAULT_AGGREGATE.to_dict() == {"worst_weight": 0.5, "worst_fraction": 0.25}
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"worst_weight": -0.1}, "worst_weight must be in [0, 1]"),
+    ({"worst_weight": 1.5}, "worst_weight must be in [0, 1]"),
+    ({"worst_fraction": 0.0}, "worst_fraction must be in (0, 1]"),
+    ({"worst_fraction": "a"}, "worst_fraction must be a number"),
+])
+def test_aggregate_errors(kwargs, words):
+    with pytest.raises(InputError, match=words.replace("[", r"\[").replace("(", r"\(")):
+        PlantAggregate(**kwargs)
+
+
+def test_blended_gradient_matches_finite_differences_with_a_fine_encoder():
+    """The worst-plant weights are constant between switches, so away from one the estimate is the exact
+    derivative of the blended surrogate (with a fine encoder and no clipping)."""
+    import jax.numpy as jnp
+
+    theta = jnp.asarray(poles_to_theta(ripjax.C2))
+    X = np.array([[0.0, 0.2, 0.0, 0.0], [0.3, -0.1, 0.5, 0.0], [-0.2, 0.4, 0.0, 1.0]])
+    plants = sample_plants(3, 0.1, seed=4)
+    fine = RigProfile(counts_per_rev=2**40)
+    f = make_rig_value_and_grad(X, plants, fine, t_final=1.0, grad_clip_quantile=None,
+                                aggregate=PlantAggregate(0.5, 0.34))
+    g, s = f(theta)
+    h = 1e-5
+    for i in range(4):
+        e = jnp.zeros(4).at[i].set(h)
+        fd = (float(f(theta + e)[1]) - float(f(theta - e)[1])) / (2 * h)
+        assert abs(float(g[i]) - fd) <= 1e-3 * abs(fd) + 1e-5, (i, float(g[i]), fd)
+    assert 0 < float(s) < 1
+
+
+def test_hard_scores_are_rig_verdicts_per_plant(gains):
+    X = np.array([[0.0, 0.2, 0.0, 0.0], [0.0, 0.9, 0.0, 0.0], [1.0, -0.3, 0.0, 2.0], [0.0, 0.05, 0.0, 0.0]])
+    plants = sample_plants(2, 0.1, seed=3)
+    c = rig_caught_per_plant(gains["C2"], X, plants, t_final=1.0)
+    v = rig_verdicts(gains["C2"], X, params=plants, t_final=1.0)
+    np.testing.assert_array_equal(c, v.caught.mean(axis=1))
+    with pytest.raises(InputError, match="batch from ripjax.rig.sample_plants"):
+        rig_caught_per_plant(gains["C2"], X, ripjax.PAPER_PARAMS)
+
+
+def test_searches_keep_their_best_iterate_and_history():
+    X = np.array([[0.0, 0.3, 0.0, 0.0], [0.5, -0.6, 0.0, 0.0], [0.0, 0.8, 0.0, 1.0], [-1.0, 0.2, 1.0, 0.0]])
+    plants = sample_plants(2, 0.1, seed=5)
+    theta0 = poles_to_theta(ripjax.C2)
+    g = run_robust_gradient(theta0, X, plants, 0.5, t_final=0.5, eval_every=1)
+    hard = [h["train_hard"] for h in g["history"] if "train_hard" in h]
+    assert g["steps"] >= 1 and g["best_train_hard"] == max(hard)
+    assert g["history"][0]["step"] == 0 and "surrogate" in g["history"][0]
+    K = np.asarray(g["K"])
+    assert float(DEFAULT_AGGREGATE(rig_caught_per_plant(K, X, plants, t_final=0.5))) == pytest.approx(
+        g["best_train_hard"])
+    c = run_robust_cmaes(theta0, X, plants, 0.5, t_final=0.5, popsize=4)
+    assert c["evals"] >= 1 and c["history"][-1]["train_hard"] == c["best_train_hard"]
+    assert [h["train_hard"] for h in c["history"]] == sorted(h["train_hard"] for h in c["history"])
+    assert float(DEFAULT_AGGREGATE(rig_caught_per_plant(np.asarray(c["K"]), X, plants, DEFAULT_RIG, 0.5))) == \
+        pytest.approx(c["best_train_hard"])
