@@ -51,7 +51,7 @@ from .model import accelerations, model_constants
 from .params import PAPER_PARAMS, Params
 
 __all__ = ["RigProfile", "DEFAULT_RIG", "load_rig", "sample_plants", "quantise", "rig_verdicts", "rig_simulate",
-           "rig_measures", "rig_trace", "RigTrace", "TOLERANT_FIELDS"]
+           "rig_measures", "rig_sensitivity", "rig_trace", "RigTrace", "TOLERANT_FIELDS"]
 
 TOLERANT_FIELDS = ("m", "r", "L", "Je", "Be", "Km", "Kf")
 """The plant parameters drawn within the tolerance (``g`` is exact)."""
@@ -470,3 +470,36 @@ def rig_measures(K, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0
         "M": int(M), "seed": int(seed), "n_states": int(len(X)), "t_final": float(t_final), "dt": float(dt),
         "rig": rig.to_dict(),
     }
+
+
+def rig_sensitivity(K, rig: RigProfile = DEFAULT_RIG, *, n_states: int = 4096, x0=None, t_final=5.0, dt=1e-3,
+                    params: Params = PAPER_PARAMS, settle: SettleTolerance = DEFAULT_SETTLE) -> dict:
+    """Which tolerance matters: the caught fraction on the rig with one parameter at a time at either end
+    of its tolerance (``(1 - tol)`` and ``(1 + tol)`` times nominal, every other parameter nominal).
+
+    Returns ``{"nominal": caught on the nominal plant, "fields": {name: {"low": ..., "high": ...,
+    "drop": nominal - min(low, high)}}, "ranking": names by drop, largest first, ...}``.  All
+    ``2 * len(TOLERANT_FIELDS) + 1`` plants run in one batched call."""
+    X = _default_states(n_states) if x0 is None else np.asarray(x0, dtype=np.float64)
+    if not isinstance(params, Params):
+        raise InputError(f"params must be a ripjax.Params (the nominal plant), got {type(params).__name__}")
+    tol = rig.tolerance
+    nom = params.to_dict()
+    rows = [dict(nom)]
+    for k in TOLERANT_FIELDS:
+        for f in (1.0 - tol, 1.0 + tol):
+            rows.append({**nom, k: nom[k] * f})
+    for r in rows:
+        Params(**r)  # each plant valid on its own
+    names = [f.name for f in dataclasses.fields(Params)]
+    plants = Params.tree_unflatten(None, [np.array([r[k] for r in rows]) for k in names])
+    caught = rig_verdicts(K, X, rig=rig, params=plants, t_final=t_final, dt=dt, settle=settle).caught
+    frac = caught.reshape(len(rows), -1).mean(axis=1)
+    nominal = float(frac[0])
+    fields = {}
+    for j, k in enumerate(TOLERANT_FIELDS):
+        lo, hi = float(frac[1 + 2 * j]), float(frac[2 + 2 * j])
+        fields[k] = {"low": lo, "high": hi, "drop": nominal - min(lo, hi)}
+    ranking = sorted(fields, key=lambda k: -fields[k]["drop"])
+    return {"nominal": nominal, "fields": fields, "ranking": ranking, "tolerance": tol, "n_states": int(len(X)),
+            "t_final": float(t_final), "dt": float(dt), "rig": rig.to_dict()}

@@ -87,3 +87,23 @@ def test_searches_keep_their_best_iterate_and_history():
     assert [h["train_hard"] for h in c["history"]] == sorted(h["train_hard"] for h in c["history"])
     assert float(DEFAULT_AGGREGATE(rig_caught_per_plant(np.asarray(c["K"]), X, plants, DEFAULT_RIG, 0.5))) == \
         pytest.approx(c["best_train_hard"])
+
+
+def test_sensitivity_is_one_parameter_at_a_time(gains):
+    """Each entry equals rig_verdicts on the plant with that one parameter moved to the tolerance's end."""
+    from ripjax.rig import TOLERANT_FIELDS, rig_sensitivity
+
+    X = np.array([[0.0, 0.2, 0.0, 0.0], [0.0, 0.75, 0.0, 0.0], [1.0, -0.3, 0.0, 2.0], [0.0, 0.8, 0.0, -1.0]])
+    rig = DEFAULT_RIG.replace(tolerance=0.3)
+    s = rig_sensitivity(gains["C2"], rig, x0=X, t_final=1.0)
+    assert set(s["fields"]) == set(TOLERANT_FIELDS) and s["tolerance"] == 0.3
+    nom = ripjax.PAPER_PARAMS.to_dict()
+    for k in ("Km", "Kf"):
+        for end, f in (("low", 0.7), ("high", 1.3)):
+            p = ripjax.PAPER_PARAMS.replace(**{k: nom[k] * f})
+            assert s["fields"][k][end] == rig_verdicts(gains["C2"], X, rig=rig, params=p, t_final=1.0).caught.mean()
+    assert s["nominal"] == rig_verdicts(gains["C2"], X, rig=rig, t_final=1.0).caught.mean()
+    drops = [s["fields"][k]["drop"] for k in s["ranking"]]
+    assert drops == sorted(drops, reverse=True)
+    km = s["fields"]["Km"]
+    assert km["drop"] == pytest.approx(s["nominal"] - min(km["low"], km["high"]))
