@@ -17,6 +17,15 @@ from ripjax.search.robust import (
 )
 from ripjax.search.space import poles_to_theta
 
+# One tiny problem for the tests below, so that the gradient and the verdicts compile once.
+X3 = np.array([[0.0, 0.2, 0.0, 0.0], [0.3, -0.1, 0.5, 0.0], [-0.2, 0.4, 0.0, 1.0]])
+AGG = PlantAggregate(0.5, 0.34)  # 1 of 3 plants is "the worst third"
+
+
+@pytest.fixture(scope="module")
+def plants3():
+    return sample_plants(3, 0.1, seed=4)
+
 
 def test_aggregate_is_mean_blended_with_the_worst_share():
     c = np.array([0.7, 0.2, 0.9, 0.5, 0.6, 0.1, 0.8, 0.4])
@@ -41,17 +50,14 @@ def test_aggregate_errors(kwargs, words):
         PlantAggregate(**kwargs)
 
 
-def test_blended_gradient_matches_finite_differences_with_a_fine_encoder():
+def test_blended_gradient_matches_finite_differences_with_a_fine_encoder(plants3):
     """The worst-plant weights are constant between switches, so away from one the estimate is the exact
     derivative of the blended surrogate (with a fine encoder and no clipping)."""
     import jax.numpy as jnp
 
     theta = jnp.asarray(poles_to_theta(ripjax.C2))
-    X = np.array([[0.0, 0.2, 0.0, 0.0], [0.3, -0.1, 0.5, 0.0], [-0.2, 0.4, 0.0, 1.0]])
-    plants = sample_plants(3, 0.1, seed=4)
     fine = RigProfile(counts_per_rev=2**40)
-    f = make_rig_value_and_grad(X, plants, fine, t_final=1.0, grad_clip_quantile=None,
-                                aggregate=PlantAggregate(0.5, 0.34))
+    f = make_rig_value_and_grad(X3, plants3, fine, t_final=1.0, grad_clip_quantile=None, aggregate=AGG)
     g, s = f(theta)
     h = 1e-5
     for i in range(4):
@@ -61,31 +67,28 @@ def test_blended_gradient_matches_finite_differences_with_a_fine_encoder():
     assert 0 < float(s) < 1
 
 
-def test_hard_scores_are_rig_verdicts_per_plant(gains):
+def test_hard_scores_are_rig_verdicts_per_plant(gains, plants3):
     X = np.array([[0.0, 0.2, 0.0, 0.0], [0.0, 0.9, 0.0, 0.0], [1.0, -0.3, 0.0, 2.0], [0.0, 0.05, 0.0, 0.0]])
-    plants = sample_plants(2, 0.1, seed=3)
-    c = rig_caught_per_plant(gains["C2"], X, plants, t_final=1.0)
-    v = rig_verdicts(gains["C2"], X, params=plants, t_final=1.0)
+    c = rig_caught_per_plant(gains["C2"], X, plants3, t_final=1.0)
+    v = rig_verdicts(gains["C2"], X, params=plants3, t_final=1.0)
     np.testing.assert_array_equal(c, v.caught.mean(axis=1))
     with pytest.raises(InputError, match="batch from ripjax.rig.sample_plants"):
         rig_caught_per_plant(gains["C2"], X, ripjax.PAPER_PARAMS)
 
 
-def test_searches_keep_their_best_iterate_and_history():
-    X = np.array([[0.0, 0.3, 0.0, 0.0], [0.5, -0.6, 0.0, 0.0], [0.0, 0.8, 0.0, 1.0], [-1.0, 0.2, 1.0, 0.0]])
-    plants = sample_plants(2, 0.1, seed=5)
+def test_searches_keep_their_best_iterate_and_history(plants3):
+    X, plants = X3, plants3
     theta0 = poles_to_theta(ripjax.C2)
-    g = run_robust_gradient(theta0, X, plants, 0.5, t_final=0.5, eval_every=1)
+    g = run_robust_gradient(theta0, X, plants, 0.5, t_final=1.0, eval_every=1, aggregate=AGG)
     hard = [h["train_hard"] for h in g["history"] if "train_hard" in h]
     assert g["steps"] >= 1 and g["best_train_hard"] == max(hard)
     assert g["history"][0]["step"] == 0 and "surrogate" in g["history"][0]
     K = np.asarray(g["K"])
-    assert float(DEFAULT_AGGREGATE(rig_caught_per_plant(K, X, plants, t_final=0.5))) == pytest.approx(
-        g["best_train_hard"])
-    c = run_robust_cmaes(theta0, X, plants, 0.5, t_final=0.5, popsize=4)
+    assert float(AGG(rig_caught_per_plant(K, X, plants, t_final=1.0))) == pytest.approx(g["best_train_hard"])
+    c = run_robust_cmaes(theta0, X, plants, 0.5, t_final=1.0, popsize=4, aggregate=AGG)
     assert c["evals"] >= 1 and c["history"][-1]["train_hard"] == c["best_train_hard"]
     assert [h["train_hard"] for h in c["history"]] == sorted(h["train_hard"] for h in c["history"])
-    assert float(DEFAULT_AGGREGATE(rig_caught_per_plant(np.asarray(c["K"]), X, plants, DEFAULT_RIG, 0.5))) == \
+    assert float(AGG(rig_caught_per_plant(np.asarray(c["K"]), X, plants, DEFAULT_RIG, 1.0))) == \
         pytest.approx(c["best_train_hard"])
 
 

@@ -26,6 +26,7 @@ inside the search's wall-clock.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 import time
@@ -95,33 +96,22 @@ def _n_plants(plants) -> int:
     return int(m.shape[0])
 
 
-def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final=5.0, dt=1e-3,
-                            config: SurrogateConfig | None = None, tau=0.15, softness=0.25, sat_width=0.5,
-                            grad_clip_quantile=0.9, aggregate: PlantAggregate = MEAN):
-    """``f(theta) -> (grad, surrogate)``: ``aggregate`` over plants of the mean over starts of the rig's
-    smooth caught indicator, and an estimate of its gradient (exact for a very fine encoder and
-    ``grad_clip_quantile=None``), jitted."""
-    config = SurrogateConfig() if config is None else config
-    if not isinstance(aggregate, PlantAggregate):
-        raise InputError(f"aggregate must be a ripjax.search.robust.PlantAggregate, got {type(aggregate).__name__}")
+@functools.partial(jax.jit, static_argnames=("n_samples", "n_sub", "delay", "dt", "u_max", "config", "aggregate"))
+def _rig_grad(theta, X, plants, rc, tau, softness, width, clip_q, *, n_samples, n_sub, delay, dt, u_max, config,
+              aggregate):
+    """The estimate of the gradient and the value of the aggregate surrogate (see the module docstring).
+    Everything that changes between calls of one search (and between the searches of one shape) is an
+    argument, so one shape compiles once."""
     lin = linearize(PAPER_PARAMS)
-    n_sub = rig.substeps(dt)
-    n = _checks.n_steps(t_final, dt)
-    n_samples = n // n_sub
-    dtype = jnp.result_type(float)
-    X = jnp.asarray(X, dtype)
-    _n_plants(plants)  # a batch of plants, or a one-line error
-    N = X.shape[0]
-    plants = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), plants)
-    rc = _rig_consts(rig, dtype)
     red = SoftMPReduction(config.beta, config.eps, config.fall_angle)
+    N = X.shape[0]
 
     def per_run(theta):
         K = gain_from_theta(theta, PAPER_PARAMS, DEFAULT_BOX, lin)  # designed on the nominal plant
-        loop = make_loop(K, dt=dt, u_max=rig.u_max, sat_width=sat_width, dtype=dtype)
+        loop = make_loop(K, dt=dt, u_max=u_max, sat_width=width, dtype=X.dtype)
 
         def one(p, x):
-            out = _rig_rollout(dataclasses.replace(loop, params=p), rc, x, n_samples, n_sub, rig.delay,
+            out = _rig_rollout(dataclasses.replace(loop, params=p), rc, x, n_samples, n_sub, delay,
                                freeze_angle=config.fall_angle, reduction=red)
             return success_probability(out.soft_mp, config.threshold, tau) * settled_probability(
                 out.x_final, loop.x_ref, softness)
@@ -129,20 +119,46 @@ def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final
         P = jax.vmap(lambda p: jax.vmap(lambda x: one(p, x))(X))(plants)  # (M, N)
         return P.reshape(-1), P
 
-    jac = jax.jacfwd(per_run, has_aux=True)
+    J, P = jax.jacfwd(per_run, has_aux=True)(theta)
+    J = jnp.where(jnp.isfinite(J), J, 0.0)
+    norm = jnp.sqrt(jnp.sum(J * J, axis=1) + 1e-30)
+    J = J * jnp.minimum(1.0, jnp.quantile(norm, clip_q) / norm)[:, None]  # clip_q = 1: no clipping
+    per_plant = jnp.mean(P, axis=1)
+    w = jax.lax.stop_gradient(aggregate.weights(per_plant))  # (M,)
+    run_w = jnp.repeat(w / N, N)
+    return jnp.sum(J * run_w[:, None], axis=0), aggregate(per_plant)
 
-    def f(theta):
-        J, P = jac(theta)
-        J = jnp.where(jnp.isfinite(J), J, 0.0)
-        if grad_clip_quantile is not None:
-            norm = jnp.sqrt(jnp.sum(J * J, axis=1) + 1e-30)
-            J = J * jnp.minimum(1.0, jnp.quantile(norm, grad_clip_quantile) / norm)[:, None]
-        per_plant = jnp.mean(P, axis=1)
-        w = jax.lax.stop_gradient(aggregate.weights(per_plant))  # (M,)
-        run_w = jnp.repeat(w / N, N)
-        return jnp.sum(J * run_w[:, None], axis=0), aggregate(per_plant)
 
-    return jax.jit(f)
+def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final=5.0, dt=1e-3,
+                            config: SurrogateConfig | None = None, tau=0.15, softness=0.25, sat_width=0.5,
+                            grad_clip_quantile=0.9, aggregate: PlantAggregate = MEAN):
+    """``f(theta, tau=tau, softness=softness, sat_width=sat_width) -> (grad, surrogate)``: ``aggregate``
+    over plants of the mean over starts of the rig's smooth caught indicator, and an estimate of its
+    gradient (exact for a very fine encoder and ``grad_clip_quantile=None``); the three smoothing widths
+    are arguments, so an annealing schedule does not recompile."""
+    config = SurrogateConfig() if config is None else config
+    if not isinstance(aggregate, PlantAggregate):
+        raise InputError(f"aggregate must be a ripjax.search.robust.PlantAggregate, got {type(aggregate).__name__}")
+    if grad_clip_quantile is not None and not 0 < float(grad_clip_quantile) <= 1:
+        raise InputError(f"grad_clip_quantile must be in (0, 1] or None, got {grad_clip_quantile!r}")
+    n_sub = rig.substeps(dt)
+    n = _checks.n_steps(t_final, dt)
+    if n % n_sub:
+        raise InputError(f"t_final must be a whole number of rig samples Ts, got t_final/Ts = {t_final / rig.Ts:.6g}")
+    dtype = jnp.result_type(float)
+    X = _checks.states("X", X, dtype).reshape(-1, 4)
+    _n_plants(plants)  # a batch of plants, or a one-line error
+    plants = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), plants)
+    rc = _rig_consts(rig, dtype)
+    clip_q = jnp.asarray(1.0 if grad_clip_quantile is None else grad_clip_quantile, dtype)
+    static = dict(n_samples=n // n_sub, n_sub=n_sub, delay=rig.delay, dt=float(dt), u_max=float(rig.u_max),
+                  config=config, aggregate=aggregate)
+
+    def f(theta, tau=tau, softness=softness, sat_width=sat_width):
+        return _rig_grad(jnp.asarray(theta, dtype), X, plants, rc, jnp.asarray(tau, dtype),
+                         jnp.asarray(softness, dtype), jnp.asarray(sat_width, dtype), clip_q, **static)
+
+    return f
 
 
 def rig_caught_per_plant(K, X, plants, rig=DEFAULT_RIG, t_final=5.0, dt=1e-3) -> np.ndarray:
@@ -167,11 +183,13 @@ def _hard(theta, lin, X, plants, rig, t_final, dt, aggregate):
 
 def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05, t_final=5.0, dt=1e-3,
                         aggregate: PlantAggregate = DEFAULT_AGGREGATE, X_grad=None, eval_every=5,
-                        progress=False) -> dict:
+                        tau=(0.3, 0.1), softness=(0.5, 0.15), sat_width=(1.0, 0.05), progress=False) -> dict:
     """Adam ascent on the rig surrogate for ``budget_s`` seconds of compute (compilation and the hard
     evaluations included).  Gradients from the starts ``X_grad`` (default ``X``) x ``plants``; every
     ``eval_every`` steps the iterate's hard ``aggregate`` on ``X`` x ``plants`` is measured and the best
-    such iterate is returned."""
+    such iterate is returned.  The surrogate's widths ``tau``, ``softness`` and ``sat_width`` are annealed
+    geometrically from their first to their second value over the budget (as the ideal search anneals
+    them over its steps: wide early, when most starts are far from caught, sharp at the end)."""
     import optax
 
     lin = linearize(PAPER_PARAMS)
@@ -194,7 +212,10 @@ def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05
             entry.update(train_hard=h, train_mean=mean, train_worst=worst)
             if h > best[0]:
                 best = (h, np.asarray(theta, float), k)
-        g, sur = f(theta)
+        frac = min(1.0, wall / budget_s)
+        widths = {name: float(a * (b / a) ** frac) for name, (a, b) in
+                  (("tau", tau), ("softness", softness), ("sat_width", sat_width))}
+        g, sur = f(theta, **widths)
         entry["surrogate"] = float(sur)
         history.append(entry)
         if progress and "train_hard" in entry:
@@ -205,7 +226,8 @@ def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05
         k += 1
     return {"method": "gradient (Adam, forward mode, straight-through quantiser)", "theta": best[1].tolist(),
             "K": _gain(best[1], lin).tolist(), "steps": k, "best_step": best[2], "wall_s": time.perf_counter() - t0,
-            "best_train_hard": best[0], "aggregate": aggregate.to_dict(), "lr": lr, "history": history}
+            "best_train_hard": best[0], "aggregate": aggregate.to_dict(), "lr": lr,
+            "anneal": {"tau": list(tau), "softness": list(softness), "sat_width": list(sat_width)}, "history": history}
 
 
 def run_robust_cmaes(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, popsize=8, sigma0=0.5, seed=1,
