@@ -236,3 +236,25 @@ def test_training_figure_marks_the_reported_iterate():
                                               ("caught_u_max_10", None, "objective: caught, |u| ≤ 10 V")])
 def test_setting_title(name, u_max, words):
     assert setting_title(name, u_max) == words
+
+
+def test_robust_figure_shows_every_plant_and_the_targets():
+    from ripjax.viz.robust_figures import robust_figure
+
+    def m(per):
+        per = np.asarray(per)
+        return {"caught_per_plant": per.tolist(), "caught_mean": per.mean(), "caught_q10": np.quantile(per, 0.1),
+                "caught_worst": per.min(), "caught_nominal_rig": 0.7, "caught_ideal": 0.75}
+
+    designs = {"A": m([0.5, 0.6, 0.4]), "B": m([0.7, 0.72, 0.71])}
+    hist = {"gradient": [(0, 0.4), (10, 0.5), (20, 0.45)], "CMA-ES": [(0, 0.4), (15, 0.6)]}
+    t = np.linspace(0, 5, 11)
+    fig = robust_figure(designs, hist, {"A": (t, np.exp(-t), "plant 1")}, targets=(0.72, 0.6))
+    ax0, ax1, ax2 = fig.axes[:3]
+    dots = [ln for ln in ax0.lines if ln.get_marker() == "o"]
+    assert [len(ln.get_ydata()) for ln in dots] == [3, 3]
+    assert sorted(np.concatenate([ln.get_ydata() for ln in dots]).tolist()) == sorted([0.5, 0.6, 0.4, 0.7, 0.72, 0.71])
+    assert {round(ln.get_ydata()[0], 2) for ln in ax0.lines if ln.get_linestyle() in ("--", ":")} == {0.72, 0.6}
+    steps = {ln.get_label(): ln.get_ydata().tolist() for ln in ax1.lines}
+    assert steps["gradient"] == [0.4, 0.5, 0.5]  # the best so far, not the last value
+    assert ax2.get_ylabel().startswith("arm angle")

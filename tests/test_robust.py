@@ -110,3 +110,25 @@ def test_sensitivity_is_one_parameter_at_a_time(gains):
     assert drops == sorted(drops, reverse=True)
     km = s["fields"]["Km"]
     assert km["drop"] == pytest.approx(s["nominal"] - min(km["low"], km["high"]))
+
+
+def test_the_committed_rig_robust_entries_are_consistent():
+    """``results/optimized_poles.json``'s rig entries: K places the stated poles on Table 1, the package
+    ships the same entries, and the robust measures are of held-out plants (seed 0), not training ones."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    results = json.loads((root / "results" / "optimized_poles.json").read_text())
+    shipped = json.loads((root / "ripjax" / "data" / "optimized_poles.json").read_text())
+    A, B, _, _ = ripjax.linearize()
+    for name in ("rig_robust", "rig_robust_gradient"):
+        e = results[name]
+        assert shipped[name] == e
+        poles = np.array([complex(re, im) for re, im in e["poles"]])
+        np.testing.assert_allclose(np.asarray(ripjax.place(A, B, poles)).ravel(), e["K"], rtol=1e-4, atol=1e-5)
+        m = e["robust_measures"]
+        assert m["seed"] == 0 and e["training"]["plant_seed"] != 0 and m["M"] == 16
+        assert m["caught_worst"] == min(m["caught_per_plant"])
+        assert m["caught_mean"] == pytest.approx(np.mean(m["caught_per_plant"]))
+        assert e["rig"] == DEFAULT_RIG.to_dict()

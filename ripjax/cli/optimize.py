@@ -56,10 +56,12 @@ states, measured every --eval-every steps, and the poles.
 finished step; '--poles optimized --optimized FILE' in the other subcommands reads the result.
 
 With --rig: the robust search of ripjax.search.robust on the sampled rig instead, for --budget seconds:
---method gradient (Adam on the mean smooth caught indicator, straight-through quantiser) or cmaes (the
-hard caught fraction), from --init (C1, C2 or four poles), on --plants training plants (--plant-seed,
-default 100) x --n-train Sobol states (seed 1, default 256), designed on Table 1.  The result (poles, K,
-u_max, the rig profile) gets robust_measures on held-out plants (--validation-plants, seed 0) and
+--method cmaes (default; the hard caught fraction) or gradient (Adam on the smooth caught indicator,
+straight-through quantiser, gradients from the first third of the training states), from --init (C1, C2
+or four poles), on --plants training plants (--plant-seed, default 100; default 48) x --n-train Sobol
+states (seed 1, default 96), designed on Table 1.  The objective is half the mean caught fraction over
+the training plants plus half the mean over their worst quarter (ripjax.search.robust.DEFAULT_AGGREGATE).
+The result (poles, K, u_max, the rig profile) gets robust_measures on held-out plants (--validation-plants, seed 0) and
 states (--n-validation, default 4096, seed 0).  --resume, --checkpoint-every, --box, --objective,
 --arm-limit, --steps, --eval-every, --seed, --params and --init random do not apply and are refused."""
 
@@ -125,7 +127,7 @@ def add_arguments(p) -> None:
     p.add_argument("--lr", type=positive_float, default=0.05, action=Given,
                    help="Adam learning rate on theta (default 0.05)")
     p.add_argument("--n-train", type=integer(1), default=1024, action=Given,
-                   help="training states (Sobol, seed 1; default 1024, with --rig 256)")
+                   help="training states (Sobol, seed 1; default 1024, with --rig 96)")
     p.add_argument("--n-validation", type=integer(1), default=2**14, action=Given,
                    help="validation states (Sobol, seed 0; default 16384, with --rig 4096)")
     p.add_argument("--eval-every", type=integer(1), default=5, action=Given,
@@ -133,11 +135,11 @@ def add_arguments(p) -> None:
     p.add_argument("--checkpoint-every", type=integer(1), default=1, action=Given,
                    help="checkpoint every N steps (default 1)")
     add_rig(p, "runs the robust search (ripjax.search.robust) on it")
-    p.add_argument("--method", choices=("gradient", "cmaes"), default="gradient", action=Given,
-                   help="with --rig: gradient (Adam on the smooth surrogate) or cmaes (default gradient)")
+    p.add_argument("--method", choices=("gradient", "cmaes"), default="cmaes", action=Given,
+                   help="with --rig: cmaes (default) or gradient (Adam on the smooth surrogate)")
     p.add_argument("--budget", type=positive_float, default=60.0, metavar="SECONDS", action=Given,
                    help="with --rig: wall-clock seconds for the search, compilation included (default 60)")
-    add_plants(p, 4, 100, what=" to train on")
+    add_plants(p, 48, 100, what=" to train on")
     p.add_argument("--validation-plants", type=integer(1), default=16, metavar="M", action=Given,
                    help="with --rig: held-out plants (seed 0) for the result's robust_measures (default 16)")
     add_common(p)
@@ -279,7 +281,7 @@ def _run_rig(args) -> int:
     args.dt = 1e-3
     check_steps(args)
     rig = load_rig_option(args)
-    n_train = args.n_train if given(args, "n_train") else 256
+    n_train = args.n_train if given(args, "n_train") else 96
     n_validation = args.n_validation if given(args, "n_validation") else 4096
     with as_input_error():
         init = resolve_poles(args.init)
@@ -322,7 +324,8 @@ def _rig_search(args, rig, theta0, init, n_train, n_validation, out: Path) -> di
     common = dict(t_final=args.t_final, dt=args.dt, progress=not args.quiet)
     try:
         if args.method == "gradient":
-            found = run_robust_gradient(theta0, X, plants, args.budget, rig, lr=args.lr, **common)
+            found = run_robust_gradient(theta0, X, plants, args.budget, rig, lr=args.lr,
+                                        X_grad=X[: max(1, len(X) // 3)], **common)
         else:
             found = run_robust_cmaes(theta0, X, plants, args.budget, rig, **common)
     except KeyboardInterrupt:
@@ -337,7 +340,7 @@ def _rig_search(args, rig, theta0, init, n_train, n_validation, out: Path) -> di
         "poles": [[float(z.real), float(z.imag)] for z in poles],
         "K": K.tolist(),
         "u_max": rig_u_max(rig),
-        "objective": "caught on the rig (mean over training plants)",
+        "objective": "caught on the rig: 0.5 mean + 0.5 mean of the worst quarter of the training plants",
         "rig": rig_record(rig),
         "robust_measures": {**m, "rig": rig_record(rig)},
         "method": found.get("method", args.method),

@@ -181,7 +181,7 @@ def _hard(theta, lin, X, plants, rig, t_final, dt, aggregate):
     return float(aggregate(c)), float(c.mean()), float(c.min())
 
 
-def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05, t_final=5.0, dt=1e-3,
+def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05, lr_end=None, t_final=5.0, dt=1e-3,
                         aggregate: PlantAggregate = DEFAULT_AGGREGATE, X_grad=None, eval_every=5,
                         tau=(0.3, 0.1), softness=(0.5, 0.15), sat_width=(1.0, 0.05), progress=False) -> dict:
     """Adam ascent on the rig surrogate for ``budget_s`` seconds of compute (compilation and the hard
@@ -189,14 +189,21 @@ def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05
     ``eval_every`` steps the iterate's hard ``aggregate`` on ``X`` x ``plants`` is measured and the best
     such iterate is returned.  The surrogate's widths ``tau``, ``softness`` and ``sat_width`` are annealed
     geometrically from their first to their second value over the budget (as the ideal search anneals
-    them over its steps: wide early, when most starts are far from caught, sharp at the end)."""
+    them over its steps: wide early, when most starts are far from caught, sharp at the end); the learning
+    rate likewise from ``lr`` to ``lr_end`` (default: constant).  Measured (48 plants x 96 states, 300 s,
+    from C2): at a constant 0.05 the hard score climbed to 0.700 in 100 steps, then fell to 0.36 as the
+    widths sharpened (the kept iterate is the best one); decayed to 0.02 or 0.005 the search settled in
+    a basin of four real poles at 0.642 and 0.637."""
+    lr_end = lr if lr_end is None else lr_end
+    if not (lr > 0 and lr_end > 0):
+        raise InputError(f"learning rates must be > 0, got lr={lr!r}, lr_end={lr_end!r}")
     import optax
 
     lin = linearize(PAPER_PARAMS)
     t0 = time.perf_counter()
     f = make_rig_value_and_grad(X if X_grad is None else X_grad, plants, rig, t_final=t_final, dt=dt,
                                 aggregate=aggregate)
-    opt = optax.adam(lr)
+    opt = optax.inject_hyperparams(optax.adam)(learning_rate=lr)
     theta = jnp.asarray(theta0, jnp.result_type(float))
     state = opt.init(theta)
     history = []
@@ -215,6 +222,7 @@ def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05
         frac = min(1.0, wall / budget_s)
         widths = {name: float(a * (b / a) ** frac) for name, (a, b) in
                   (("tau", tau), ("softness", softness), ("sat_width", sat_width))}
+        state.hyperparams["learning_rate"] = jnp.asarray(lr * (lr_end / lr) ** frac)
         g, sur = f(theta, **widths)
         entry["surrogate"] = float(sur)
         history.append(entry)
@@ -226,7 +234,7 @@ def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05
         k += 1
     return {"method": "gradient (Adam, forward mode, straight-through quantiser)", "theta": best[1].tolist(),
             "K": _gain(best[1], lin).tolist(), "steps": k, "best_step": best[2], "wall_s": time.perf_counter() - t0,
-            "best_train_hard": best[0], "aggregate": aggregate.to_dict(), "lr": lr,
+            "best_train_hard": best[0], "aggregate": aggregate.to_dict(), "lr": [lr, lr_end],
             "anneal": {"tau": list(tau), "softness": list(softness), "sat_width": list(sat_width)}, "history": history}
 
 
