@@ -70,7 +70,7 @@ class PlantAggregate:
         return max(1, min(M, int(round(self.worst_fraction * M))))
 
     def weights(self, per_plant):
-        """Weights (M,), summing to 1, that :meth:`__call__` gives each plant (the worst set by value)."""
+        """Weights (M,), summing to 1, that the aggregate gives each plant (the worst set by value)."""
         per_plant = jnp.asarray(per_plant)
         M = per_plant.shape[-1]
         k = self.n_worst(M)

@@ -1,7 +1,9 @@
 """Cost of the rig loop against the ideal loop: loops/s of ripjax.rig.rig_verdicts and ripjax.metrics.verdicts
 at the same N (float32, all CPU cores, t_f = 5 s, dt = Ts = 1 ms, u_max = 10 V, nominal plant, gain C2).
 
-    python experiments/rig_cost.py [--n 4096] [--repeats 3] [--out results/rig/cost.json]
+    python benchmarks/rig_cost.py [--n 4096] [--repeats 7] [--out results/rig/cost.json]
+
+Prints (and writes) both times and their ratio ``rig_over_ideal_time`` (issue #12: at most 2).
 """
 
 from __future__ import annotations
@@ -53,12 +55,17 @@ def main(argv=None):
         "N": a.n, "t_final": 5.0, "dt": 1e-3, "Ts": DEFAULT_RIG.Ts, "dtype": str(np.asarray(jax.numpy.ones(1)).dtype),
         "devices": len(jax.devices()), "machine": platform.processor() or platform.machine(),
         "ideal_s": ideal, "rig_s": rig, "ideal_loops_per_s": a.n / ideal, "rig_loops_per_s": a.n / rig,
-        "rig_over_ideal_time": rig / ideal, "repeats": a.repeats, "command": "python experiments/rig_cost.py",
+        "rig_over_ideal_time": rig / ideal, "repeats": a.repeats, "command": "python benchmarks/rig_cost.py",
     }
     print(json.dumps(res, indent=1))
+    print(f"rig / ideal loop time: {rig / ideal:.2f}x (target <= 2x)")
     if a.out:
-        with open(a.out, "w") as f:
+        import os
+
+        tmp = f"{a.out}.tmp"
+        with open(tmp, "w") as f:
             json.dump(res, f, indent=1)
+        os.replace(tmp, a.out)
 
 
 if __name__ == "__main__":
