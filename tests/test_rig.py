@@ -322,29 +322,3 @@ def test_rig_measures_small(gains):
         assert 0.0 <= m[k] <= 1.0
     assert m["caught_worst"] <= m["caught_q10"] <= m["caught_mean"] + 1e-12
     assert len(m["caught_per_plant"]) == 2 and m["n_states"] == 8
-
-
-# ---------------------------------------------------------------- robust search: the straight-through gradient
-
-def test_robust_gradient_matches_finite_differences_with_a_fine_encoder():
-    """With a fine encoder the straight-through quantiser is (almost) the identity, so the forward-mode
-    gradient of the rig surrogate equals its central differences; with the default encoder it is finite."""
-    import jax.numpy as jnp
-
-    from ripjax.search.robust import make_rig_value_and_grad
-    from ripjax.search.space import poles_to_theta
-
-    theta = jnp.asarray(poles_to_theta(ripjax.C2))
-    X = np.array([[0.0, 0.2, 0.0, 0.0], [0.3, -0.1, 0.5, 0.0], [-0.2, 0.4, 0.0, 1.0]])
-    plants = sample_plants(2, 0.1, seed=4)
-    fine = RigProfile(counts_per_rev=2**40, omega_c=50.0)
-    f = make_rig_value_and_grad(X, plants, fine, t_final=1.0, grad_clip_quantile=None)
-    g, s = f(theta)
-    assert 0 < float(s) < 1
-    h = 1e-5
-    for i in range(4):
-        e = jnp.zeros(4).at[i].set(h)
-        fd = (float(f(theta + e)[1]) - float(f(theta - e)[1])) / (2 * h)
-        assert abs(float(g[i]) - fd) <= 1e-3 * abs(fd) + 1e-5, (i, float(g[i]), fd)
-    g2, s2 = make_rig_value_and_grad(X, plants, DEFAULT_RIG, t_final=1.0)(theta)
-    assert np.all(np.isfinite(np.asarray(g2))) and np.abs(np.asarray(g2)).max() > 0

@@ -65,6 +65,8 @@ def test_blended_gradient_matches_finite_differences_with_a_fine_encoder(plants3
         fd = (float(f(theta + e)[1]) - float(f(theta - e)[1])) / (2 * h)
         assert abs(float(g[i]) - fd) <= 1e-3 * abs(fd) + 1e-5, (i, float(g[i]), fd)
     assert 0 < float(s) < 1
+    g2, s2 = make_rig_value_and_grad(X3, plants3, DEFAULT_RIG, t_final=1.0, aggregate=AGG)(theta)
+    assert np.all(np.isfinite(np.asarray(g2))) and np.abs(np.asarray(g2)).max() > 0  # default encoder: finite
 
 
 def test_hard_scores_are_rig_verdicts_per_plant(gains, plants3):
@@ -132,3 +134,7 @@ def test_the_committed_rig_robust_entries_are_consistent():
         assert m["caught_worst"] == min(m["caught_per_plant"])
         assert m["caught_mean"] == pytest.approx(np.mean(m["caught_per_plant"]))
         assert e["rig"] == DEFAULT_RIG.to_dict()
+        from ripjax.poles import resolve_poles
+
+        assert sorted(resolve_poles(f"optimized:{name}").poles.tolist(), key=lambda z: (z.real, z.imag)) == \
+            pytest.approx(sorted(poles.tolist(), key=lambda z: (z.real, z.imag)))
