@@ -150,7 +150,11 @@ def test_inaccurate_placement_raises_instead_of_returning_a_destabilising_gain(l
 def test_control_place_is_ill_conditioned_there_too(lin):
     A, B = (np.asarray(M) for M in lin[:2])
     Kc = control.place(A, B, FAST).ravel()
-    assert np.linalg.eigvals(A - B @ Kc[None, :]).real.max() > 0  # python-control also ends unstable
+    # python-control's gain misses these poles too, by far; where its wrong eigenvalues land (one of them
+    # unstable at +27302 with one LAPACK build, all stable but up to 3x off with numpy 2.4 / scipy 1.17)
+    # is rounding, so only the size of the miss is asserted
+    eig = np.linalg.eigvals(A - B @ Kc[None, :])
+    assert np.abs(np.sort_complex(eig) - np.sort_complex(FAST)).max() > 0.5 * abs(FAST).max()
     assert placement_error(A, B, Kc, FAST) > PLACE_RTOL
 
 
@@ -158,7 +162,9 @@ def test_fast_but_placeable_poles_pass(lin):
     A, B = (np.asarray(M) for M in lin[:2])
     poles = np.array([-1e2, -1.1e2, -1.2e2, -1.3e2])
     K = ripjax.place(A, B, poles)
-    _same_set(_closed_loop_eig(A, B, K), poles, 1e-6)
+    # numpy's eig of this closed loop is itself only good to about 1e-6 here (its eigenvalues are
+    # ill-conditioned: 1.3e-6 relative with numpy 2.4.6, while the characteristic polynomial matches to 4e-10)
+    _same_set(_closed_loop_eig(A, B, K), poles, 1e-5)
     np.testing.assert_allclose(K, control.place(A, B, poles).ravel(), rtol=1e-7)
 
 
