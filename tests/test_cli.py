@@ -457,3 +457,42 @@ def test_importing_the_cli_does_not_import_bokeh():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                          env={**os.environ, "PYTHONWARNINGS": "ignore"})
     assert res.returncode == 0 and res.stdout.strip() == "False", res.stderr
+
+
+def test_an_interrupt_inside_a_gc_callback_or_del_is_sent_again_not_lost(monkeypatch):
+    """Python drops an exception raised inside a gc callback or a __del__ ("Exception ignored"), so the
+    handlers send the signal again a moment later instead of raising there."""
+    import gc
+
+    from ripjax.cli import app
+
+    seen = {}
+
+    def callback(phase, info):
+        seen.setdefault(phase, app._would_be_lost(sys._getframe()))
+
+    gc.callbacks.append(callback)
+    try:
+        gc.collect()
+    finally:
+        gc.callbacks.remove(callback)
+    assert seen == {"start": True, "stop": True}
+    assert not app._would_be_lost(sys._getframe())
+
+    kills = []
+    monkeypatch.setattr(app.os, "kill", lambda pid, sig: kills.append((pid, sig)))
+
+    class Dying:
+        def __del__(self):
+            app._on_sigterm(signal.SIGTERM, sys._getframe())  # would be lost: deferred instead
+
+    dying = Dying()
+    del dying  # its __del__ runs here, once
+    deadline = time.monotonic() + 5
+    while not kills and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.1)
+    assert kills == [(os.getpid(), signal.SIGTERM)]
+    with pytest.raises(KeyboardInterrupt) as err:  # in ordinary code it raises at once
+        app._on_sigterm(signal.SIGTERM, sys._getframe())
+    assert err.value.exit_code == 143

@@ -15,8 +15,11 @@ exit with 130 and 143.
 from __future__ import annotations
 
 import argparse
+import gc
+import os
 import signal
 import sys
+import threading
 
 from ..errors import InputError
 from . import animate, measure, optimize, report, reproduce, simulate, sweep
@@ -121,18 +124,50 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _on_sigterm(signum, frame):
+def _would_be_lost(frame) -> bool:
+    """Whether an exception raised in ``frame`` would be printed as "Exception ignored" and dropped: inside
+    a garbage-collector callback (JAX registers one) or a ``__del__``.  A signal handler that raised there
+    would leave the command running to the end, its output kept (measured: 2 of 2 interrupt tests ran
+    to completion that way under load)."""
+    callbacks = {getattr(cb, "__code__", None) for cb in gc.callbacks}
+    while frame is not None:
+        if frame.f_code in callbacks or frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _interrupt_handler(make_exception):
+    """A signal handler that raises ``make_exception()`` where the exception reaches the command, and
+    otherwise sends the signal again 50 ms later (when the callback has returned)."""
+    def handler(signum, frame):
+        if _would_be_lost(frame):
+            threading.Timer(0.05, os.kill, (os.getpid(), signum)).start()
+            return
+        raise make_exception()
+    return handler
+
+
+def _terminated():
     exc = CLIInterrupt("terminated (SIGTERM); nothing of this run was kept")
     exc.exit_code = 143
-    raise exc
+    return exc
+
+
+_on_sigterm = _interrupt_handler(_terminated)
+_on_sigint = _interrupt_handler(KeyboardInterrupt)
 
 
 def _run(args) -> int:
     prog = f"ripjax {args.command}"
-    try:
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:  # not the main thread
-        previous = None
+    previous = {}
+    for signum, handler in ((signal.SIGTERM, _on_sigterm), (signal.SIGINT, _on_sigint)):
+        if signum == signal.SIGINT and signal.getsignal(signum) is not signal.default_int_handler:
+            continue  # an ignored Ctrl-C (a background job) stays ignored
+        try:
+            previous[signum] = signal.signal(signum, handler)
+        except ValueError:  # not the main thread
+            break
     try:
         if args.configure:
             configure_jax(args)
@@ -148,8 +183,8 @@ def _run(args) -> int:
               file=sys.stderr)
         return getattr(exc, "exit_code", 130)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def main(argv=None) -> int:
