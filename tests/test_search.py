@@ -119,7 +119,9 @@ def test_cli_ctrl_c_then_resume_loses_nothing(tmp_path):
     import time
 
     out = tmp_path / "run.json"
-    args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "40", "--n-train", "16", "--n-validation", "64",
+    # 64 training states make the 40 steps last long enough that the interrupt lands mid-run even when this
+    # process is starved of CPU (with 16, under load, a late poll once found the run already finishing: exit 0)
+    args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "40", "--n-train", "64", "--n-validation", "64",
             "--eval-every", "5", "--out", str(out), "--quiet", "--float32"]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ckpt = checkpoint_path(out)
