@@ -123,9 +123,9 @@ def test_cli_ctrl_c_then_resume_loses_nothing(tmp_path):
     # process is starved of CPU (with 16, under load, a late poll once found the run already finishing: exit 0)
     args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "40", "--n-train", "64", "--n-validation", "64",
             "--eval-every", "5", "--out", str(out), "--quiet", "--float32"]
-    # in full-suite runs the child exited 0 after SIGINT with nothing on stderr, as a process does that
-    # inherited SIGINT ignored (ripjax, like Python, then leaves Ctrl-C ignored, as for a background job);
-    # alone the test passed.  Give the child the default disposition, as a terminal does.
+    # a suite started in the background (`cmd &` in a script) runs with SIGINT ignored and its children
+    # inherit that (ripjax, like Python, then leaves Ctrl-C ignored, as a background job should): the child
+    # exited 0 after SIGINT with nothing on stderr.  Give it the default disposition, as a terminal does.
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     ckpt = checkpoint_path(out)

@@ -25,13 +25,21 @@ SETTLE = np.array([0.1, 0.05, 0.5, 0.5])
 PLANE_AXES = {"x1x2": (0, 1), "x2x4": (1, 3), "x1x3": (0, 2)}
 
 
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class DesignServer:
     """``python -m ripjax.design --no-browser --port 0 ...`` in a subprocess; ``url`` once it listens."""
 
     def __init__(self, *args, timeout=120.0):
         cmd = [sys.executable, "-m", "ripjax.design", "--no-browser", "--port", "0", *args]
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        # stop() sends SIGINT, as Ctrl-C would: give the server SIGINT's default disposition even when this
+        # process runs with it ignored (a background job: then the server ignored it and each stop() waited
+        # its full 15 s before killing it)
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+                                     preexec_fn=_default_sigint if os.name == "posix" else None)
         self.lines: list[str] = []
         q: queue.Queue = queue.Queue()
 
