@@ -229,8 +229,8 @@ def _poles_after_error(page, good):
 def test_optimise_from_here_moves_the_poles_and_keeps_the_caught_fraction(page, shots):
     before_poles = _poles(page)
     before = _shown(page)
-    # 10 s: at 3 s a loaded machine (two test workers) took too few steps to improve on C1's caught share
-    page.locator("select[name=opt_seconds]").select_option(label="for 10 s")
+    # 5 s: at 3 s a loaded machine (two test workers) once took too few steps to improve on C1's caught share
+    page.locator("select[name=opt_seconds]").select_option(label="for 5 s")
     page.get_by_role("button", name="Optimise from here").click()
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('opt_progress').text.includes('step')",
                            timeout=120_000)

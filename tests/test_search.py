@@ -119,9 +119,7 @@ def test_cli_ctrl_c_then_resume_loses_nothing(tmp_path):
     import time
 
     out = tmp_path / "run.json"
-    # 64 training states make the 40 steps last long enough that the interrupt lands mid-run even when this
-    # process is starved of CPU (with 16, under load, a late poll once found the run already finishing: exit 0)
-    args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "40", "--n-train", "64", "--n-validation", "64",
+    args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "40", "--n-train", "16", "--n-validation", "64",
             "--eval-every", "5", "--out", str(out), "--quiet", "--float32"]
     # a suite started in the background (`cmd &` in a script) runs with SIGINT ignored and its children
     # inherit that (ripjax, like Python, then leaves Ctrl-C ignored, as a background job should): the child
