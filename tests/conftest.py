@@ -22,3 +22,31 @@ def lin():
 def gains(lin):
     A, B, _, _ = lin
     return {"C1": ripjax.place(A, B, ripjax.C1), "C2": ripjax.place(A, B, ripjax.C2)}
+
+
+# ---------------------------------------------------------------- the CLI in this process (test_cli*, shared)
+
+def run_here(argv):
+    """``ripjax.cli.main(argv)`` in this process; argparse's own refusals come back as their exit code."""
+    from ripjax.cli import main
+
+    try:
+        return main([str(a) for a in argv])
+    except SystemExit as exc:
+        return exc.code
+
+
+@pytest.fixture
+def here(tmp_path, monkeypatch):
+    """A fresh working folder, without the persistent compilation cache."""
+    monkeypatch.setenv("RIPJAX_CACHE_DIR", "off")
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def rows(path):
+    """A CSV file's rows as dicts."""
+    import csv
+
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))

@@ -2,7 +2,6 @@
 (one line on stderr naming the subcommand, exit code 2, nothing written), the wiring of ``optimize``
 and ``design``, and a second writer and a SIGKILL on a real ``--out`` folder."""
 
-import csv
 import json
 import os
 import shutil
@@ -13,11 +12,11 @@ import time
 
 import numpy as np
 import pytest
-from conftest import reference_run
+from conftest import reference_run, rows, run_here
 from PIL import Image
 
 import ripjax
-from ripjax.cli import build_parser, main
+from ripjax.cli import build_parser
 from ripjax.cli.options import normalise_argv
 from ripjax.cli.output import FileLock, OutputFolder
 from ripjax.errors import InputError
@@ -30,26 +29,6 @@ C1_SLUG = "-1_-5_-1pm3j_eqC1"  # the file/column name of the label "-1, -5, -1±
 def run(*args, cwd=None, timeout=300):
     return subprocess.run([sys.executable, "-m", "ripjax.cli", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, cwd=cwd)
-
-
-def run_here(argv):
-    """``main(argv)`` in this process; argparse's own refusals come back as their exit code."""
-    try:
-        return main([str(a) for a in argv])
-    except SystemExit as exc:
-        return exc.code
-
-
-@pytest.fixture
-def here(tmp_path, monkeypatch):
-    monkeypatch.setenv("RIPJAX_CACHE_DIR", "off")
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
-
-
-def rows(path):
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 def one_line(stderr, command, message):

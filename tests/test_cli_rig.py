@@ -4,38 +4,18 @@ Ts, the explicit --u-max over the profile's, and bad input as one line with exit
 
 Everything runs in this process (``main``), so the compiled rig kernels are shared between the tests."""
 
-import csv
 import json
 
 import numpy as np
 import pytest
+from conftest import rows, run_here
 from PIL import Image
 
 import ripjax
-from ripjax.cli import main
 from ripjax.rig import DEFAULT_RIG, RigProfile, rig_measures, rig_trace, rig_verdicts
 from ripjax.search.robust import rig_hard_caught  # noqa: F401  (the robust search must import)
 
 T = 0.5  # the simulated horizon of most tests (a whole number of 1 ms and 2 ms samples)
-
-
-def run_here(argv):
-    try:
-        return main([str(a) for a in argv])
-    except SystemExit as exc:
-        return exc.code
-
-
-@pytest.fixture
-def here(tmp_path, monkeypatch):
-    monkeypatch.setenv("RIPJAX_CACHE_DIR", "off")
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
-
-
-def rows(path):
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 def col(table, name):
