@@ -95,6 +95,7 @@ def test_sweep_2d_with_a_parameter_file_and_force(tmp_path, here, capsys):
     out = tmp_path / "grid"
     out.mkdir()
     (out / "old.txt").write_text("a previous result")
+    (out / "run.json").write_text('{"command": "ripjax sweep", "ripjax_version": "0"}')  # --force: ripjax's own
     args = ["sweep", "--poles", "C2", "--axis", "x1", "x2", "--range", "-1", "1", "-1.2", "1.2", "--points", "4", "3",
             "--t-final", "0.5", "--params", pfile, "--out", out, "--quiet"]
     assert run_here(args) == 2

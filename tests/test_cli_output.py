@@ -23,6 +23,9 @@ def names(folder):
     return sorted(p.name for p in folder.iterdir())
 
 
+RUN_JSON = '{"command": "ripjax sweep", "ripjax_version": "0"}'  # --force replaces only a ripjax output
+
+
 def make(folder, **files):
     folder.mkdir(parents=True)
     for name, text in files.items():
@@ -51,7 +54,7 @@ def test_a_failed_run_leaves_nothing(tmp_path, exc):
 
 def test_a_failed_write_names_the_file_and_keeps_the_old_folder(tmp_path):
     s = tmp_path / "s"
-    make(s, **{"old.csv": "old"})
+    make(s, **{"old.csv": "old", "run.json": RUN_JSON})
     with pytest.raises(WriteError) as info:
         with OutputFolder(s, force=True) as out:
             out.path("sweep.csv").write_text("partial")
@@ -60,7 +63,7 @@ def test_a_failed_write_names_the_file_and_keeps_the_old_folder(tmp_path):
     with pytest.raises(WriteError, match=f"cannot write {s}/fig.png: Input/output error"):
         with OutputFolder(s, force=True) as out:
             raise OSError(errno.EIO, os.strerror(errno.EIO), str(out.tmp / "fig.png"))
-    assert names(s) == ["old.csv"] and names(tmp_path) == ["s"]
+    assert names(s) == ["old.csv", "run.json"] and names(tmp_path) == ["s"]
 
 
 @pytest.mark.parametrize("exchange", [True, False], ids=["renameat2", "move-aside"])
@@ -68,7 +71,7 @@ def test_force_replaces_the_folder_as_a_whole(tmp_path, monkeypatch, exchange):
     if not exchange:
         monkeypatch.setattr(output, "_exchange", lambda a, b: False)
     s = tmp_path / "s"
-    make(s, **{"old.txt": "old", "run.json": "{}"})
+    make(s, **{"old.txt": "old", "run.json": RUN_JSON})
     with OutputFolder(s, force=True) as out:
         out.path("new.txt").write_text("new")
         assert names(s) == ["old.txt", "run.json"]  # untouched until the new one is complete
@@ -100,7 +103,7 @@ def test_a_held_lock_refuses_a_second_writer(tmp_path):
 
 def test_stale_temporary_folders_are_removed_by_the_next_writer(tmp_path):
     s = tmp_path / "s"
-    make(s, **{"a": "1"})
+    make(s, **{"a": "1", "run.json": RUN_JSON})
     make(tmp_path / "s.tmp-99999999", **{"junk": "half"})
     make(tmp_path / "s.tmp-other", **{"user": "not ours"})  # not a pid: left alone
     with OutputFolder(s, force=True) as out:
@@ -128,6 +131,7 @@ _CHILD = textwrap.dedent("""
         os.rename = first_rename_then_die  # killed after moving the old folder aside
     with output.OutputFolder(sys.argv[1], force=True) as out:
         out.path("new.txt").write_text("new")
+        out.path("run.json").write_text('{"command": "ripjax sweep", "ripjax_version": "0"}')
 """)
 
 
@@ -140,11 +144,11 @@ def killed_at(point, s):
 
 def test_sigkill_right_after_the_swap_leaves_the_new_folder(tmp_path):
     s = tmp_path / "s"
-    make(s, **{"old.txt": "old"})
+    make(s, **{"old.txt": "old", "run.json": RUN_JSON})
     with killed_at("after-exchange", s):
         if names(tmp_path) == ["s", "s.lock"]:
             pytest.skip("no renameat2(RENAME_EXCHANGE) here")
-        assert names(s) == ["new.txt"]
+        assert names(s) == ["new.txt", "run.json"]
         stale = [n for n in names(tmp_path) if n.startswith("s.tmp-")]
         assert len(stale) == 1 and set(names(tmp_path)) == {"s", "s.lock", stale[0]}
     with OutputFolder(s, force=True) as out:
@@ -154,13 +158,13 @@ def test_sigkill_right_after_the_swap_leaves_the_new_folder(tmp_path):
 
 def test_sigkill_after_moving_the_old_folder_aside_is_undone_by_the_next_run(tmp_path):
     s = tmp_path / "s"
-    make(s, **{"old.txt": "old"})
+    make(s, **{"old.txt": "old", "run.json": RUN_JSON})
     with killed_at("move-aside", s):
         assert not s.exists() and any(n.startswith("s.old-") for n in names(tmp_path))
     with pytest.raises(InputError, match="already holds results"):  # the next run puts the old folder back
         with OutputFolder(s):
             pass
-    assert names(tmp_path) == ["s"] and names(s) == ["old.txt"]
+    assert names(tmp_path) == ["s"] and names(s) == ["old.txt", "run.json"]
 
 
 # ----------------------------------------------------------------------------------------------

@@ -73,17 +73,61 @@ def check_out_parent(path: Path, option: str = "--out") -> None:
         raise CLIError(f"{option} {path}: cannot write in {anc} ({why})")
 
 
+def _checkouts() -> list:
+    """The source checkout ripjax is imported from (a run inside it, an editable install) and the one pip
+    installed it from (``direct_url.json``), where there is one."""
+    out = []
+    root = Path(os.path.realpath(__file__)).parent.parent.parent  # the folder holding the ripjax package
+    if (root / ".git").exists() or (root / "pyproject.toml").is_file():
+        out.append(root)
+    try:
+        from importlib.metadata import distribution
+        from urllib.parse import unquote, urlparse
+
+        url = json.loads(distribution("ripjax").read_text("direct_url.json") or "{}").get("url", "")
+        if url.startswith("file://"):
+            out.append(Path(os.path.realpath(unquote(urlparse(url).path))))
+    except Exception:  # no metadata (a plain checkout on sys.path) or an unreadable record: nothing to add
+        pass
+    return out
+
+
+def _contains(outer: Path, inner: Path) -> bool:
+    return outer == inner or outer in inner.parents
+
+
+def is_ripjax_output(path: Path) -> bool:
+    """A folder that a ripjax command wrote: its ``run.json`` is a JSON object naming a ``ripjax`` command
+    and a ``ripjax_version`` (what :func:`record` writes)."""
+    f = Path(path) / "run.json"
+    try:
+        if not f.is_file() or f.stat().st_size > 64 * 2**20:
+            return False
+        rec = json.loads(f.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return False
+    return (isinstance(rec, dict) and isinstance(rec.get("command"), str) and rec["command"].startswith("ripjax")
+            and "ripjax_version" in rec)
+
+
 def _is_protected(path: Path) -> str | None:
+    """Why ``--force`` must not replace the non-empty folder ``path`` (None: it may)."""
     real = Path(os.path.realpath(path))
     cwd = Path(os.path.realpath(os.getcwd()))
     if real == Path(real.anchor):
         return "the file system root"
-    if real == Path(os.path.realpath(Path.home())):
-        return "your home folder"
-    if real == cwd or real in cwd.parents:
+    home = os.environ.get("HOME") or str(Path.home())
+    if _contains(real, Path(os.path.realpath(home))):
+        return "your home folder or one above it"
+    if _contains(real, cwd):
         return "the current folder or one above it"
+    for checkout in _checkouts():
+        if _contains(real, checkout):
+            return f"the ripjax checkout {checkout} or one above it"
     if (real / ".git").exists():
         return "a git checkout"
+    if not is_ripjax_output(real):
+        return "not a ripjax output (it has no ripjax run.json)"
     return None
 
 
@@ -104,8 +148,8 @@ def check_out_folder(text, force: bool, option: str = "--out") -> Path:
                 raise CLIError(f"{option} {out} already holds results; pass --force to replace them")
             why = _is_protected(out)
             if why:
-                raise CLIError(f"{option} {out} is {why}; --force replaces the whole folder, so give a "
-                               "folder of its own")
+                raise CLIError(f"{option} {out} is {why}; --force replaces only a folder that a ripjax "
+                               "command wrote (one holding its run.json), so give a folder of its own")
     return out
 
 
