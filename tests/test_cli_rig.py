@@ -124,7 +124,7 @@ def test_animate_rig(here, gains):
 
 def test_optimize_rig_writes_a_result_the_other_commands_read(here, capsys):
     # the shapes of test_measure_rig_equals_rig_measures (16 states x 2 plants, 2 s), so the kernels are shared
-    argv = ["optimize", "--rig", "default", "--method", "cmaes", "--budget", "2", "--plants", "2", "--n-train", "16",
+    argv = ["optimize", "--rig", "default", "--method", "cmaes", "--evaluations", "9", "--plants", "2", "--n-train", "16",
             "--n-validation", "16", "--validation-plants", "2", "--t-final", "2", "--out", "o.json"]
     assert run_here(argv) == 0
     res = json.loads((here / "o.json").read_text())
@@ -159,9 +159,9 @@ BAD = [
     (["measure", "--rig", "default", "--plants", "two"], "--plants must be a whole number, got 'two'"),
     (["measure", "--plants", "4"], "--plants needs --rig"),
     (["measure", "--rig", "default", "--arm-limit", "3"], "--arm-limit does not apply with --rig"),
-    (["optimize", "--budget", "5"], "--budget needs --rig"),
+    (["optimize", "--plants", "5"], "--plants needs --rig"),
     (["optimize", "--rig", "default", "--resume"], "--resume does not apply with --rig"),
-    (["optimize", "--rig", "default", "--steps", "5"], "--steps does not apply with --rig"),
+    (["optimize", "--rig", "default", "--steps", "5"], "--steps is the budget of --method gradient"),
     (["optimize", "--rig", "default", "--params", "{tmp}/unknown.toml"], "--params does not apply with --rig"),
     (["optimize", "--rig", "default", "--plant-seed", "0"], "--plant-seed 0 is the seed of the held-out plants"),
     (["optimize", "--rig", "default", "--init", "random"], "--init random does not apply with --rig"),

@@ -45,25 +45,37 @@ EPILOG = """examples:
   ripjax optimize --init C2 --u-max 10 --steps 80 --seed 0 --out runs/sat10.json --float32
   ripjax optimize --init "-3,-4,-2+1j,-2-1j" --box -30 -2 20 --arm-limit 6.3 --params my_rig.toml --out runs/mine.json
   ripjax optimize ... --out runs/sat10.json --resume     # continue an interrupted run
-  ripjax optimize --rig default --init C2 --method cmaes --budget 60 --plants 4 --out runs/rig.json --float32
+  ripjax optimize --init C2 --method cmaes --evaluations 97 --out runs/cmaes.json --float32
+  ripjax optimize --rig default --init C2 --method cmaes --evaluations 41 --plants 4 --out runs/rig.json --float32
+
+Budgets are counts, so a command gives the same result on every machine: --steps Adam steps for
+--method gradient, --evaluations scored candidates for cmaes and random (the start, then whole
+generations of 8).  --budget SECONDS is an optional wall-clock cap on top; it does not count the
+first step or evaluation (which compiles), and a run it stops says so.  A result no better than its
+start is reported with a warning (and "improved": false in the file).
 
 The objective is "caught" by default: a start counts only if the pendulum is held (MP < pi) and the
 loop is back home at t_f (|x1 - x1_ref| <= 0.1, |x2| <= 0.05, |x3|, |x4| <= 0.5).  The progress bar
 shows the step count, then surrogate = the smooth training objective (the mean smooth caught or held
-indicator over the training states), validation caught (or held) = the hard fraction of the validation
-states, measured every --eval-every steps, and the poles.
+indicator over the training states), best train = the best hard training fraction so far and its
+step (the iterate the result keeps: chosen by the training score, never by validation), validation
+caught (or held) = the hard fraction of the validation states, measured every --eval-every steps, and
+the current poles.
 <out>.ckpt.json is rewritten atomically every --checkpoint-every steps, so Ctrl-C or kill loses no
 finished step; '--poles optimized --optimized FILE' in the other subcommands reads the result.
 
-With --rig: the robust search of ripjax.search.robust on the sampled rig instead, for --budget seconds:
---method cmaes (default; the hard caught fraction) or gradient (Adam on the smooth caught indicator,
-straight-through quantiser, gradients from the first third of the training states), from --init (C1, C2
+With --rig: the robust search of ripjax.search.robust on the sampled rig instead: --method cmaes
+(default; the hard caught fraction; --evaluations, default 97) or gradient (Adam on the smooth caught
+indicator, straight-through quantiser, gradients from the first third of the training states; --steps,
+default 60), from --init (C1, C2
 or four poles), on --plants training plants (--plant-seed, default 100; default 48) x --n-train Sobol
-states (seed 1, default 96), designed on Table 1.  The objective is half the mean caught fraction over
+states (seed 1, default 96), designed on the linearisation of --params (Table 1 by default; the plants are drawn
+around it within the rig profile's tolerances).  The objective is half the mean caught fraction over
 the training plants plus half the mean over their worst quarter (ripjax.search.robust.DEFAULT_AGGREGATE).
 The result (poles, K, u_max, the rig profile) gets robust_measures on held-out plants (--validation-plants, seed 0) and
 states (--n-validation, default 4096, seed 0).  --resume, --checkpoint-every, --box, --objective,
---arm-limit, --steps, --eval-every, --seed, --params and --init random do not apply and are refused."""
+--arm-limit, --eval-every, --seed, --init random and --method random do not apply and are
+refused."""
 
 INITS = {"c1": "C1", "c2": "C2", "random": "random"}
 
@@ -119,7 +131,17 @@ def add_arguments(p) -> None:
     p.add_argument("--t-final", type=positive_float, default=5.0, metavar="S", help="horizon t_f in s (default 5)")
     add_params(p)
     add_u_max(p)
-    p.add_argument("--steps", type=integer(1), default=120, action=Given, help="Adam steps (default 120)")
+    p.add_argument("--method", choices=("gradient", "cmaes", "random"), default=None, action=Given,
+                   help="gradient (default; Adam through the simulator), cmaes or random (scored candidates); "
+                        "with --rig: cmaes (default) or gradient")
+    p.add_argument("--steps", type=integer(1), default=None, action=Given,
+                   help="the budget of --method gradient: Adam steps (default 120, with --rig 60)")
+    p.add_argument("--evaluations", type=integer(1), default=None, metavar="N", action=Given,
+                   help="the budget of --method cmaes/random: at most N scored candidates, the start included "
+                        "(default 97: the start and 12 generations of 8)")
+    p.add_argument("--budget", type=positive_float, default=None, metavar="SECONDS", action=Given,
+                   help="an optional wall-clock cap on top of --steps/--evaluations; the first step or "
+                        "evaluation (compilation) is not counted (default: none)")
     p.add_argument("--seed", type=integer(0), default=0, action=Given, help="seed for --init random (default 0)")
     p.add_argument("--out", required=True, metavar="FILE.json", help="result file (JSON)")
     p.add_argument("--resume", action="store_true", help="continue from <out>.ckpt.json")
@@ -135,10 +157,6 @@ def add_arguments(p) -> None:
     p.add_argument("--checkpoint-every", type=integer(1), default=1, action=Given,
                    help="checkpoint every N steps (default 1)")
     add_rig(p, "runs the robust search (ripjax.search.robust) on it")
-    p.add_argument("--method", choices=("gradient", "cmaes"), default="cmaes", action=Given,
-                   help="with --rig: cmaes (default) or gradient (Adam on the smooth surrogate)")
-    p.add_argument("--budget", type=positive_float, default=60.0, metavar="SECONDS", action=Given,
-                   help="with --rig: wall-clock seconds for the search, compilation included (default 60)")
     add_plants(p, 48, 100, what=" to train on")
     p.add_argument("--validation-plants", type=integer(1), default=16, metavar="M", action=Given,
                    help="with --rig: held-out plants (seed 0) for the result's robust_measures (default 16)")
@@ -166,10 +184,41 @@ def format_result_poles(poles_re_im) -> str:
     return format_poles(np.array([complex(re, im) for re, im in poles_re_im]), compact=True)
 
 
-RIG_ONLY = ("method", "budget", "plants", "plant_seed", "validation_plants")
+RIG_ONLY = ("plants", "plant_seed", "validation_plants")
 NOT_WITH_RIG = (("resume", "--resume"), ("checkpoint_every", "--checkpoint-every"), ("box", "--box"),
-                ("objective", "--objective"), ("arm_limit", "--arm-limit"), ("steps", "--steps"),
-                ("eval_every", "--eval-every"), ("seed", "--seed"), ("params", "--params"))
+                ("objective", "--objective"), ("arm_limit", "--arm-limit"),
+                ("eval_every", "--eval-every"), ("seed", "--seed"))
+DEFAULT_STEPS, DEFAULT_RIG_STEPS, DEFAULT_EVALUATIONS = 120, 60, 97
+POPSIZE = 8
+
+
+def resolve_budget(args, rig: bool) -> None:
+    """``args.method`` and its one budget (``args.steps`` or ``args.evaluations``); the other is refused."""
+    if args.method is None:
+        args.method = "cmaes" if rig else "gradient"
+    if rig and args.method == "random":
+        raise CLIError("--method random does not apply with --rig; give cmaes or gradient")
+    if args.method == "gradient":
+        if given(args, "evaluations"):
+            raise CLIError("--evaluations is the budget of --method cmaes/random; --method gradient counts --steps")
+        if args.steps is None:
+            args.steps = DEFAULT_RIG_STEPS if rig else DEFAULT_STEPS
+    else:
+        if given(args, "steps"):
+            raise CLIError(f"--steps is the budget of --method gradient; --method {args.method} counts --evaluations")
+        if given(args, "lr"):
+            raise CLIError(f"--lr applies to --method gradient, not {args.method}")
+        if args.evaluations is None:
+            args.evaluations = DEFAULT_EVALUATIONS
+
+
+def warn_not_improved(result: dict, init_label: str, budget_text: str) -> None:
+    """One warning line on stderr when the result is the start (the search found nothing better)."""
+    if result.get("improved", True):
+        return
+    why = " (stopped by the --budget cap)" if result.get("stopped_by") == "budget_s" else ""
+    print(f"ripjax optimize: warning: the search found nothing better than its start {init_label} in "
+          f"{budget_text}{why}; the result is the start's poles", file=sys.stderr)
 VALIDATION_PLANT_SEED = 0
 """The held-out plants of the result's robust_measures (rig_measures' default, as in docs/rig.md)."""
 
@@ -180,8 +229,14 @@ def run(args) -> int:
     if getattr(args, "rig", None) is not None:
         return _run_rig(args)
     refuse_without_rig(args, *RIG_ONLY)
+    resolve_budget(args, rig=False)
     out = check_out_file(args.out)
     ckpt = checkpoint_path(out)
+    if args.method != "gradient":
+        for dest, opt in (("resume", "--resume"), ("checkpoint_every", "--checkpoint-every"),
+                          ("eval_every", "--eval-every")):
+            if given(args, dest) or (dest == "resume" and args.resume):
+                raise CLIError(f"{opt} applies to --method gradient (the {args.method} search keeps no checkpoint)")
     from ..search.space import DEFAULT_BOX
 
     box = DEFAULT_BOX if args.box is None else parse_box(args.box)
@@ -189,7 +244,8 @@ def run(args) -> int:
     args.dt = 1e-3
     check_steps(args)
     with as_input_error():
-        settings = SearchSettings(init=args.init, objective=args.objective, u_max=args.u_max, steps=args.steps,
+        settings = SearchSettings(init=args.init, objective=args.objective, u_max=args.u_max,
+                                  steps=args.steps if args.method == "gradient" else DEFAULT_STEPS,
                                   seed=args.seed, lr=args.lr, n_train=args.n_train, n_validation=args.n_validation,
                                   eval_every=args.eval_every, box=box, params=params, t_final=args.t_final,
                                   arm_limit=args.arm_limit)
@@ -199,8 +255,11 @@ def run(args) -> int:
     except BaseException:
         remove_empty(created)
         raise
+    budget_text = (f"{result['steps']} steps" if args.method == "gradient" else f"{result['evals']} evaluations")
+    warn_not_improved(result, settings.init, budget_text)
     if not args.quiet:
         m = result.get("measures", {})
+        print(f"chosen: {_chosen_text(result, settings.objective)}")
         print(f"poles: {format_result_poles(result['poles'])}")
         print(f"K: {[round(k, 4) for k in result['K']]}")
         if m:
@@ -215,10 +274,22 @@ def run(args) -> int:
     return 0
 
 
+def _chosen_text(result: dict, objective: str) -> str:
+    """Which iterate the result is and by which score (the progress bar shows the same)."""
+    if "best_step" in result:
+        where = f"step {result['best_step']} of {result['steps']}"
+    else:
+        where = f"the best of {result['evals']} evaluations"
+    return (f"{where}, by training {objective} {result['train_hard']:.3f} (start "
+            f"{result['start_train_hard']:.3f}); the validation line below is measured on other states")
+
+
 def _locked_run(args, settings, out: Path, ckpt: Path) -> dict:
     from ..search.checkpoint import read_checkpoint
     from ..search.gradient import run_search
 
+    if args.method != "gradient":
+        return _locked_baseline(args, settings, out)
     with FileLock(Path(f"{out}.lock"), out):
         if args.resume:
             with as_input_error():
@@ -233,19 +304,50 @@ def _locked_run(args, settings, out: Path, ckpt: Path) -> dict:
                 raise CLIError(f"an unfinished run's checkpoint exists at {ckpt}; pass --resume to continue it "
                                "or --force to start over")
         if not args.quiet:
-            print(f"optimize: {settings.steps} steps from {settings.init}, objective {settings.objective}. Progress "
-                  f"bar: surrogate = the smooth training objective, validation {settings.objective} = the hard "
-                  f"fraction of the {settings.n_validation} validation starts (every {settings.eval_every} steps)",
-                  file=sys.stderr)
+            cap = f", capped at {args.budget:g} s" if args.budget is not None else ""
+            print(f"optimize: {settings.steps} steps{cap} from {settings.init}, objective {settings.objective}. "
+                  f"Progress bar: surrogate = the smooth training objective; best train {settings.objective} = the "
+                  f"hard fraction of the {settings.n_train} training starts of the best step so far (the result "
+                  f"keeps that step); validation {settings.objective} = the current step's hard fraction of the "
+                  f"{settings.n_validation} validation starts (every {settings.eval_every} steps). The first step "
+                  "compiles (several seconds)", file=sys.stderr)
         try:
             return run_search(settings, out, resume=args.resume, checkpoint_every=args.checkpoint_every,
-                              progress=not args.quiet)
+                              progress=not args.quiet, budget_s=args.budget)
         except OSError as exc:
             if exc.filename is not None:
                 raise
             raise WriteError(f"cannot write {out} or its checkpoint {ckpt}: {exc.strerror or exc}") from exc
         except KeyboardInterrupt:
             raise CLIInterrupt(f"interrupted; {ckpt} holds the finished steps (continue with --resume)") from None
+
+
+def _locked_baseline(args, settings, out: Path) -> dict:
+    """``--method cmaes|random`` on the ideal loop: ripjax.search.baselines.run_baseline, no checkpoint."""
+    from ..search.baselines import run_baseline
+    from ..search.checkpoint import write_json_atomic
+    from .output import command_line, precision
+
+    with FileLock(Path(f"{out}.lock"), out):
+        if out.exists() and not args.force:
+            raise CLIError(f"{out} already exists; pass --force to overwrite it")
+        if not args.quiet:
+            cap = f", capped at {args.budget:g} s" if args.budget is not None else ""
+            print(f"optimize: {args.method}, at most {args.evaluations} evaluations{cap}, from {settings.init}, "
+                  f"objective {settings.objective}; each line: the best training {settings.objective} so far "
+                  f"(the result is chosen by it) and that set's validation {settings.objective}", file=sys.stderr)
+        try:
+            result = run_baseline(args.method, settings, args.budget, evaluations=args.evaluations,
+                                  popsize=POPSIZE, progress=not args.quiet)
+        except KeyboardInterrupt:
+            raise CLIInterrupt(f"interrupted; nothing was written to {out}") from None
+        result = json_safe({**result, "settings": settings.to_dict(), "complete": True,
+                            "precision": precision(), "command": command_line(args)})
+        try:
+            write_json_atomic(out, result)
+        except OSError as exc:
+            raise WriteError(f"cannot write {out}: {exc.strerror or exc}") from exc
+        return result
 
 
 # ----------------------------------------------------------------------------------------------
@@ -255,16 +357,13 @@ def _locked_run(args, settings, out: Path, ckpt: Path) -> dict:
 def _check_rig_options(args):
     for dest, opt in NOT_WITH_RIG:
         v = getattr(args, dest, None)
-        if given(args, dest) or (dest in ("resume", "box", "arm_limit", "params") and v not in (None, False)):
-            why = ("the robust search designs on Table 1 and samples the plants around it"
-                   if dest == "params" else "the robust search runs for --budget seconds without checkpoints"
-                   if dest in ("resume", "checkpoint_every", "steps", "eval_every") else
+        if given(args, dest) or (dest in ("resume", "box", "arm_limit") and v not in (None, False)):
+            why = ("the robust search keeps no checkpoints"
+                   if dest in ("resume", "checkpoint_every", "eval_every") else
                    "the robust search uses the default design box, the caught objective and no arm limit")
             raise CLIError(f"{opt} does not apply with --rig ({why})")
     if args.init == "random":
         raise CLIError("--init random does not apply with --rig; give C1, C2 or four poles")
-    if args.method == "cmaes" and given(args, "lr"):
-        raise CLIError("--lr applies to --method gradient, not cmaes")
     if args.plant_seed == VALIDATION_PLANT_SEED:
         raise CLIError(f"--plant-seed {args.plant_seed} is the seed of the held-out plants of the result's "
                        "robust_measures; train on other plants (default 100)")
@@ -278,9 +377,11 @@ def _run_rig(args) -> int:
 
     out = check_out_file(args.out)
     _check_rig_options(args)
+    resolve_budget(args, rig=True)
     args.dt = 1e-3
     check_steps(args)
     rig = load_rig_option(args)
+    load_params(args)  # a bad --params is one line before any work
     n_train = args.n_train if given(args, "n_train") else 96
     n_validation = args.n_validation if given(args, "n_validation") else 4096
     with as_input_error():
@@ -295,8 +396,15 @@ def _run_rig(args) -> int:
     except BaseException:
         remove_empty(created)
         raise
+    found = result["search"]
+    budget_text = (f"{found['steps']} steps" if args.method == "gradient" else f"{found['evals']} evaluations")
+    warn_not_improved(found, init.label, budget_text)
     if not args.quiet:
         m = result["robust_measures"]
+        where = (f"step {found['best_step']} of {found['steps']}" if args.method == "gradient"
+                 else f"the best of {found['evals']} evaluations")
+        print(f"chosen: {where}, by the training objective {found['best_train_hard']:.3f} (start "
+              f"{found['start_train_hard']:.3f}); the held-out line below is measured on other plants and states")
         print(f"poles: {format_result_poles(result['poles'])}")
         print(f"K: {[round(k, 4) for k in result['K']]}")
         print(f"held-out ({m['M']} plants, seed {m['seed']}, {m['n_states']} states): caught mean "
@@ -317,24 +425,28 @@ def _rig_search(args, rig, theta0, init, n_train, n_validation, out: Path) -> di
     from .output import command_line, precision
 
     X = _default_states(n_train, seed=1)
-    plants = sample_plants(args.plants, rig.tolerance, seed=args.plant_seed)
+    nominal = load_params(args)  # the plant K is designed on; the training plants are drawn around it
+    plants = sample_plants(args.plants, rig.tolerance_map(), seed=args.plant_seed, nominal=nominal)
     if not args.quiet:
-        print(f"optimize --rig: {args.method} for {args.budget:g} s from {init.label} on {args.plants} plants "
+        budget = f"{args.steps} steps" if args.method == "gradient" else f"at most {args.evaluations} evaluations"
+        cap = f", capped at {args.budget:g} s" if args.budget is not None else ""
+        print(f"optimize --rig: {args.method}, {budget}{cap}, from {init.label} on {args.plants} plants "
               f"(seed {args.plant_seed}) x {len(X)} states", file=sys.stderr)
-    common = dict(t_final=args.t_final, dt=args.dt, progress=not args.quiet)
+    common = dict(t_final=args.t_final, dt=args.dt, progress=not args.quiet, nominal=nominal)
     try:
         if args.method == "gradient":
-            found = run_robust_gradient(theta0, X, plants, args.budget, rig, lr=args.lr,
+            found = run_robust_gradient(theta0, X, plants, args.budget, rig, steps=args.steps, lr=args.lr,
                                         X_grad=X[: max(1, len(X) // 3)], **common)
         else:
-            found = run_robust_cmaes(theta0, X, plants, args.budget, rig, **common)
+            found = run_robust_cmaes(theta0, X, plants, args.budget, rig, evaluations=args.evaluations,
+                                     popsize=POPSIZE, **common)
     except KeyboardInterrupt:
         raise CLIInterrupt(f"interrupted; nothing was written to {out}") from None
     theta = np.asarray(found["theta"], float)
     poles = theta_to_poles(theta)
     K = np.asarray(found["K"], float)
     m = rig_measures(K, rig, M=args.validation_plants, seed=VALIDATION_PLANT_SEED, n_states=n_validation,
-                     t_final=args.t_final, dt=args.dt)
+                     t_final=args.t_final, dt=args.dt, params=nominal)
     search = {k: v for k, v in found.items() if k not in ("theta", "K")}
     result = json_safe({
         "poles": [[float(z.real), float(z.imag)] for z in poles],
@@ -342,11 +454,14 @@ def _rig_search(args, rig, theta0, init, n_train, n_validation, out: Path) -> di
         "u_max": rig_u_max(rig),
         "objective": "caught on the rig: 0.5 mean + 0.5 mean of the worst quarter of the training plants",
         "rig": rig_record(rig),
+        "params": nominal.to_dict(),
         "robust_measures": {**m, "rig": rig_record(rig)},
         "method": found.get("method", args.method),
         "init": init.label,
         "theta": theta.tolist(),
         "training": {"plants": args.plants, "plant_seed": args.plant_seed, "n_states": int(len(X)), "states_seed": 1,
+                     "steps": args.steps if args.method == "gradient" else None,
+                     "evaluations": args.evaluations if args.method != "gradient" else None,
                      "budget_s": args.budget, "t_final": args.t_final, "dt": args.dt},
         "search": search,
         "precision": precision(),

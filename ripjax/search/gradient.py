@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .. import _checks
+from .. import _checks, _testhook
 from .._checks import positive_float
 from ..closed_loop import make_loop
 from ..errors import InputError
@@ -271,12 +271,22 @@ def _state_from_json(state, opt, dtype):
 
 
 def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoint_every: int = 1,
-               progress: bool = True, final_measures: bool = True, stop_after: int | None = None) -> dict:
+               progress: bool = True, final_measures: bool = True, stop_after: int | None = None,
+               budget_s: float | None = None) -> dict:
     """Run (or resume) the gradient search and write the result JSON to ``out``.
+
+    The budget is ``settings.steps`` Adam steps: deterministic, the same result on every machine.
+    ``budget_s`` is an optional wall-clock cap on top: the run ends after the first step that takes it
+    past ``budget_s`` seconds, not counting the first step of this call (which compiles); the result
+    then says ``"stopped_by": "budget_s"`` and records the steps done.  ``result["improved"]`` is
+    ``False`` when the kept iterate is the start (the search found nothing better on the training
+    states).
 
     ``stop_after`` ends the run early after that many steps *in this call* (for tests of resume);
     the checkpoint then lets a later call finish it.  Returns the result dictionary.
     """
+    if budget_s is not None:
+        budget_s = positive_float("budget_s", budget_s)
     s = settings
     out = Path(out)
     ckpt = checkpoint_path(out)
@@ -328,9 +338,12 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
         from tqdm import tqdm
 
         bar = tqdm(total=s.steps, initial=step, desc="optimize", unit="step", dynamic_ncols=True)
-    done_here = 0
+    done_here, capped_wall, stopped_by = 0, 0.0, None
     try:
         while step < s.steps and (stop_after is None or done_here < stop_after):
+            if budget_s is not None and capped_wall >= budget_s:
+                stopped_by = "budget_s"
+                break
             tau, width, softness = s.schedule(step)
             t0 = time.perf_counter()
             grad, (sur, hard) = vg(theta, *(jnp.asarray(v, dtype) for v in (tau, width, softness)))
@@ -355,13 +368,17 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
             # commit the step in one assignment: a Ctrl-C before it leaves the previous step intact
             theta, opt_state, wall, step, best, history = (
                 new_theta, new_opt_state, new_wall, new_step, new_best, [*history, rec])
+            if done_here:  # the first step of a call compiles: not counted against budget_s
+                capped_wall += time.perf_counter() - t0
             done_here += 1
             if step % checkpoint_every == 0 or step == s.steps:
                 save()
+                _testhook.pause("checkpoint")
             if bar is not None:
                 val = next((h["validation"] for h in reversed(history) if h["validation"] is not None), None)
                 poles = format_poles(np.array([complex(a, b) for a, b in rec["poles"]]), compact=True)
-                bar.set_postfix_str(f"surrogate={float(sur):.3f} validation {s.objective}={val:.3f} poles=[{poles}]")
+                bar.set_postfix_str(f"surrogate={float(sur):.3f} best train {s.objective}={best['train_hard']:.3f} "
+                                    f"(step {best['step']}) validation {s.objective}={val:.3f} poles=[{poles}]")
                 bar.update(1)
     except KeyboardInterrupt:
         save()
@@ -369,9 +386,11 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
     finally:
         if bar is not None:
             bar.close()
-    if step < s.steps:
+    if step < s.steps and stopped_by is None:
         save()
         return {"steps": step, "complete": False, "checkpoint": str(ckpt)}
+    if stopped_by is not None and step % checkpoint_every:
+        save()
 
     theta_best = jnp.asarray(best["theta"], dtype)
     K = gain_from_theta(theta_best, s.params, s.box, lin)
@@ -379,9 +398,15 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
         "method": "gradient (Adam, forward mode)",
         "settings": s.to_dict(),
         "steps": step,
+        "steps_requested": s.steps,
         "complete": True,
+        "stopped_by": stopped_by or "steps",
+        "budget_s": budget_s,
         "wall_s": wall,
         "best_step": best["step"],
+        "chosen_by": f"training {s.objective} (hard fraction of the {s.n_train} training states)",
+        "improved": best["step"] > 0,
+        "start_train_hard": history[0]["train_hard"],
         "theta": best["theta"],
         "poles": _poles_json(theta_best, s.box),
         "K": np.asarray(K, dtype=float).tolist(),

@@ -20,7 +20,7 @@ per sample.  Per-run gradients are clipped at their 90th-percentile norm (as
 (the worst-plant set is the one the current surrogate values pick, constant between switches).  This
 is an estimate of the gradient of a piecewise-constant (in K) objective, not its derivative; the
 iterate kept is the one with the best *hard* training objective, measured every ``eval_every`` steps
-inside the search's wall-clock.
+inside the search.  Budgets are steps or evaluations (deterministic), with an optional wall-clock cap.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ import dataclasses
 import functools
 import math
 import numbers
+import sys
 import time
 
 import jax
@@ -97,12 +98,12 @@ def _n_plants(plants) -> int:
 
 
 @functools.partial(jax.jit, static_argnames=("n_samples", "n_sub", "delay", "dt", "u_max", "config", "aggregate"))
-def _rig_grad(theta, X, plants, rc, tau, softness, width, clip_q, *, n_samples, n_sub, delay, dt, u_max, config,
-              aggregate):
+def _rig_grad(theta, X, plants, rc, tau, softness, width, clip_q, nominal=PAPER_PARAMS, *, n_samples, n_sub, delay,
+              dt, u_max, config, aggregate):
     """The estimate of the gradient and the value of the aggregate surrogate (see the module docstring).
     Everything that changes between calls of one search (and between the searches of one shape) is an
     argument, so one shape compiles once."""
-    lin = linearize(PAPER_PARAMS)
+    lin = linearize(nominal)  # K is designed on the nominal plant's linearisation
     red = SoftMPReduction(config.beta, config.eps, config.fall_angle)
     N = X.shape[0]
 
@@ -131,11 +132,12 @@ def _rig_grad(theta, X, plants, rc, tau, softness, width, clip_q, *, n_samples, 
 
 def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final=5.0, dt=1e-3,
                             config: SurrogateConfig | None = None, tau=0.15, softness=0.25, sat_width=0.5,
-                            grad_clip_quantile=0.9, aggregate: PlantAggregate = MEAN):
+                            grad_clip_quantile=0.9, aggregate: PlantAggregate = MEAN, nominal=PAPER_PARAMS):
     """``f(theta, tau=tau, softness=softness, sat_width=sat_width) -> (grad, surrogate)``: ``aggregate``
     over plants of the mean over starts of the rig's smooth caught indicator, and an estimate of its
     gradient (exact for a very fine encoder and ``grad_clip_quantile=None``); the three smoothing widths
-    are arguments, so an annealing schedule does not recompile."""
+    are arguments, so an annealing schedule does not recompile.  ``nominal``: the plant K is designed on (its
+    linearisation; Table 1 under the paper's model by default)."""
     config = SurrogateConfig() if config is None else config
     if not isinstance(aggregate, PlantAggregate):
         raise InputError(f"aggregate must be a ripjax.search.robust.PlantAggregate, got {type(aggregate).__name__}")
@@ -150,13 +152,14 @@ def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final
     _n_plants(plants)  # a batch of plants, or a one-line error
     plants = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), plants)
     rc = _rig_consts(rig, dtype)
+    nominal_d = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), nominal)
     clip_q = jnp.asarray(1.0 if grad_clip_quantile is None else grad_clip_quantile, dtype)
     static = dict(n_samples=n // n_sub, n_sub=n_sub, delay=rig.delay, dt=float(dt), u_max=float(rig.u_max),
                   config=config, aggregate=aggregate)
 
     def f(theta, tau=tau, softness=softness, sat_width=sat_width):
         return _rig_grad(jnp.asarray(theta, dtype), X, plants, rc, jnp.asarray(tau, dtype),
-                         jnp.asarray(softness, dtype), jnp.asarray(sat_width, dtype), clip_q, **static)
+                         jnp.asarray(softness, dtype), jnp.asarray(sat_width, dtype), clip_q, nominal_d, **static)
 
     return f
 
@@ -181,45 +184,67 @@ def _hard(theta, lin, X, plants, rig, t_final, dt, aggregate):
     return float(aggregate(c)), float(c.mean()), float(c.min())
 
 
-def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05, lr_end=None, t_final=5.0, dt=1e-3,
-                        aggregate: PlantAggregate = DEFAULT_AGGREGATE, X_grad=None, eval_every=5,
-                        tau=(0.3, 0.1), softness=(0.5, 0.15), sat_width=(1.0, 0.05), progress=False) -> dict:
-    """Adam ascent on the rig surrogate for ``budget_s`` seconds of compute (compilation and the hard
-    evaluations included).  Gradients from the starts ``X_grad`` (default ``X``) x ``plants``; every
-    ``eval_every`` steps the iterate's hard ``aggregate`` on ``X`` x ``plants`` is measured and the best
-    such iterate is returned.  The surrogate's widths ``tau``, ``softness`` and ``sat_width`` are annealed
-    geometrically from their first to their second value over the budget (as the ideal search anneals
-    them over its steps: wide early, when most starts are far from caught, sharp at the end); the learning
-    rate likewise from ``lr`` to ``lr_end`` (default: constant).  Measured (48 plants x 96 states, 300 s,
-    from C2): at a constant 0.05 the hard score climbed to 0.700 in 100 steps, then fell to 0.36 as the
-    widths sharpened (the kept iterate is the best one); decayed to 0.02 or 0.005 the search settled in
-    a basin of four real poles at 0.642 and 0.637."""
+def _check_budget(budget_s, count, count_name):
+    if budget_s is None and count is None:
+        raise InputError(f"give {count_name} (a whole number >= 1) or budget_s (seconds), or both")
+    if count is not None and (isinstance(count, bool) or not isinstance(count, numbers.Integral) or count < 1):
+        raise InputError(f"{count_name} must be a whole number >= 1, got {count!r}")
+    if budget_s is not None and (isinstance(budget_s, bool) or not isinstance(budget_s, numbers.Real)
+                                 or not budget_s > 0):
+        raise InputError(f"budget_s must be > 0, got {budget_s!r}")
+
+
+def run_robust_gradient(theta0, X, plants, budget_s=None, rig=DEFAULT_RIG, *, steps=None, lr=0.05, lr_end=None,
+                        t_final=5.0, dt=1e-3, aggregate: PlantAggregate = DEFAULT_AGGREGATE, X_grad=None,
+                        eval_every=5, tau=(0.3, 0.1), softness=(0.5, 0.15), sat_width=(1.0, 0.05),
+                        progress=False, nominal=PAPER_PARAMS) -> dict:
+    """Adam ascent on the rig surrogate for ``steps`` steps (deterministic), with ``budget_s`` as an
+    optional wall-clock cap (alone, the only budget) that does not count the first step (which
+    compiles).  Gradients from the starts ``X_grad`` (default ``X``) x ``plants``; every
+    ``eval_every`` steps (and at the last step) the iterate's hard ``aggregate`` on ``X`` x ``plants`` is
+    measured and the best such iterate is returned (``improved`` is ``False`` when that is the start).
+    The surrogate's widths ``tau``, ``softness`` and ``sat_width`` are annealed geometrically from their
+    first to their second value over the run (over the steps; with ``budget_s`` alone, over the
+    seconds; as the ideal search anneals them: wide early, when most starts are far from caught, sharp
+    at the end); the learning rate likewise from ``lr`` to ``lr_end`` (default: constant).  Measured
+    (48 plants x 96 states, 300 s, from C2): at a constant 0.05 the hard score climbed to 0.700 in 100
+    steps, then fell to 0.36 as the widths sharpened (the kept iterate is the best one); decayed to
+    0.02 or 0.005 the search settled in a basin of four real poles at 0.642 and 0.637."""
+    _check_budget(budget_s, steps, "steps")
     lr_end = lr if lr_end is None else lr_end
     if not (lr > 0 and lr_end > 0):
         raise InputError(f"learning rates must be > 0, got lr={lr!r}, lr_end={lr_end!r}")
     import optax
 
-    lin = linearize(PAPER_PARAMS)
+    lin = linearize(nominal)  # K designed on the nominal plant (Table 1 by default)
     t0 = time.perf_counter()
     f = make_rig_value_and_grad(X if X_grad is None else X_grad, plants, rig, t_final=t_final, dt=dt,
-                                aggregate=aggregate)
+                                aggregate=aggregate, nominal=nominal)
     opt = optax.inject_hyperparams(optax.adam)(learning_rate=lr)
     theta = jnp.asarray(theta0, jnp.result_type(float))
     state = opt.init(theta)
     history = []
     best = (-1.0, np.asarray(theta0, float), None)
-    k = 0
+    start_hard = None
+    k, capped, t_first, stopped_by = 0, 0.0, None, "steps"
     while True:
         wall = time.perf_counter() - t0
-        if wall >= budget_s:
+        if t_first is not None:
+            capped = time.perf_counter() - t_first
+        if steps is not None and k >= steps:
+            break
+        if budget_s is not None and capped >= budget_s:
+            stopped_by = "budget_s"
             break
         entry = {"step": k, "wall_s": wall}
-        if k % eval_every == 0:
+        frac = min(1.0, k / max(1, steps - 1)) if steps is not None else min(1.0, capped / budget_s)
+        if k % eval_every == 0 or (steps is not None and k == steps - 1):
             h, mean, worst = _hard(theta, lin, X, plants, rig, t_final, dt, aggregate)
             entry.update(train_hard=h, train_mean=mean, train_worst=worst)
+            if start_hard is None:
+                start_hard = h
             if h > best[0]:
                 best = (h, np.asarray(theta, float), k)
-        frac = min(1.0, wall / budget_s)
         widths = {name: float(a * (b / a) ** frac) for name, (a, b) in
                   (("tau", tau), ("softness", softness), ("sat_width", sat_width))}
         state.hyperparams["learning_rate"] = jnp.asarray(lr * (lr_end / lr) ** frac)
@@ -227,35 +252,52 @@ def run_robust_gradient(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, lr=0.05
         entry["surrogate"] = float(sur)
         history.append(entry)
         if progress and "train_hard" in entry:
-            print(f"  grad step {k}: surrogate {entry['surrogate']:.4f}, hard {entry['train_hard']:.4f} "
-                  f"({wall:.0f} s)", flush=True)
+            of = f"/{steps}" if steps is not None else ""
+            print(f"  grad step {k}{of}: surrogate {entry['surrogate']:.4f}, hard {entry['train_hard']:.4f}, "
+                  f"best hard {best[0]:.4f} (step {best[2]}) ({wall:.0f} s)", file=sys.stderr, flush=True)
         updates, state = opt.update(-g, state)  # ascent
         theta = optax.apply_updates(theta, updates)
         k += 1
+        if t_first is None:
+            t_first = time.perf_counter()  # the first step compiled: the cap counts from here
     return {"method": "gradient (Adam, forward mode, straight-through quantiser)", "theta": best[1].tolist(),
-            "K": _gain(best[1], lin).tolist(), "steps": k, "best_step": best[2], "wall_s": time.perf_counter() - t0,
-            "best_train_hard": best[0], "aggregate": aggregate.to_dict(), "lr": [lr, lr_end],
+            "K": _gain(best[1], lin).tolist(), "steps": k, "steps_requested": steps, "budget_s": budget_s,
+            "stopped_by": stopped_by, "best_step": best[2], "wall_s": time.perf_counter() - t0,
+            "best_train_hard": best[0], "start_train_hard": start_hard, "improved": bool(best[2] not in (0, None)),
+            "chosen_by": "the hard training aggregate (measured every eval_every steps)",
+            "aggregate": aggregate.to_dict(), "lr": [lr, lr_end],
             "anneal": {"tau": list(tau), "softness": list(softness), "sat_width": list(sat_width)}, "history": history}
 
 
-def run_robust_cmaes(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, popsize=8, sigma0=0.5, seed=1,
-                     t_final=5.0, dt=1e-3, aggregate: PlantAggregate = DEFAULT_AGGREGATE, progress=False) -> dict:
-    """CMA-ES on the hard ``aggregate`` of the same plants x starts, for ``budget_s`` seconds."""
+def run_robust_cmaes(theta0, X, plants, budget_s=None, rig=DEFAULT_RIG, *, evaluations=None, popsize=8, sigma0=0.5,
+                     seed=1, t_final=5.0, dt=1e-3, aggregate: PlantAggregate = DEFAULT_AGGREGATE,
+                     progress=False, nominal=PAPER_PARAMS) -> dict:
+    """CMA-ES on the hard ``aggregate`` of the same plants x starts, for at most ``evaluations`` scored
+    candidates (the start, then whole generations of ``popsize``; deterministic), with ``budget_s`` as an
+    optional wall-clock cap (alone, the only budget) that does not count the start's evaluation (which
+    compiles).  ``improved`` is ``False`` when the result is the start."""
+    _check_budget(budget_s, evaluations, "evaluations")
     import cma
 
-    lin = linearize(PAPER_PARAMS)
+    lin = linearize(nominal)  # K designed on the nominal plant (Table 1 by default)
     t0 = time.perf_counter()
 
     def score(theta):
         return _hard(theta, lin, X, plants, rig, t_final, dt, aggregate)
 
     s0 = score(theta0)
+    t_first = time.perf_counter()  # the start's evaluation compiled: the cap counts from here
     best_theta, best = np.asarray(theta0, float), s0
     es = cma.CMAEvolutionStrategy(list(theta0), sigma0, {"popsize": popsize, "seed": seed, "verbose": -9})
-    evals = 1
+    evals, stopped_by = 1, "evaluations"
     history = [{"evals": 1, "wall_s": time.perf_counter() - t0, "train_hard": s0[0], "train_mean": s0[1],
                 "train_worst": s0[2]}]
-    while time.perf_counter() - t0 < budget_s:
+    while True:
+        if evaluations is not None and evals + popsize > evaluations:
+            break
+        if budget_s is not None and time.perf_counter() - t_first >= budget_s:
+            stopped_by = "budget_s"
+            break
         cands = es.ask()
         vals = [score(c) for c in cands]
         evals += len(cands)
@@ -266,8 +308,12 @@ def run_robust_cmaes(theta0, X, plants, budget_s, rig=DEFAULT_RIG, *, popsize=8,
         history.append({"evals": evals, "wall_s": time.perf_counter() - t0, "train_hard": best[0],
                         "train_mean": best[1], "train_worst": best[2]})
         if progress:
-            print(f"  cma-es {evals} evals: best {best[0]:.4f} ({history[-1]['wall_s']:.0f} s)", flush=True)
+            of = f"/{evaluations}" if evaluations is not None else ""
+            print(f"  cma-es {evals}{of} evals: best {best[0]:.4f} ({history[-1]['wall_s']:.0f} s)",
+                  file=sys.stderr, flush=True)
     return {"method": "CMA-ES (hard caught on the rig)", "theta": best_theta.tolist(),
-            "K": _gain(best_theta, lin).tolist(), "evals": evals, "wall_s": time.perf_counter() - t0,
-            "best_train_hard": best[0], "aggregate": aggregate.to_dict(), "popsize": popsize, "sigma0": sigma0,
-            "seed": seed, "history": history}
+            "K": _gain(best_theta, lin).tolist(), "evals": evals, "evaluations": evaluations, "budget_s": budget_s,
+            "stopped_by": stopped_by, "wall_s": time.perf_counter() - t0,
+            "best_train_hard": best[0], "start_train_hard": s0[0], "improved": bool(best[0] > s0[0]),
+            "chosen_by": "the hard training aggregate", "aggregate": aggregate.to_dict(), "popsize": popsize,
+            "sigma0": sigma0, "seed": seed, "history": history}
