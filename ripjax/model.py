@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
+from .furuta import FurutaConstants, furuta_accelerations, furuta_constants
 from .params import Params
 
 __all__ = [
@@ -111,7 +112,15 @@ def dynamics(x, u, params: Params):
 
 
 def model_constants(params: Params):
-    """The parameter products of eqs. (6)-(8), computed once per call (outside any time loop)."""
+    """The parameter products of the plant's model, computed once per call (outside any time loop).
+
+    The plant seam: the static ``params.model`` chooses the model here, and :func:`accelerations`
+    dispatches on the type of what this returns: a plain tuple for the paper's eqs. (6)-(8), a
+    :class:`~ripjax.furuta.FurutaConstants` for the full model (:mod:`ripjax.furuta`).  The choice is made
+    in Python while tracing, so the paper's loop compiles to exactly what it did before.
+    """
+    if params.model != "paper":
+        return furuta_constants(params)
     m, L, r = params.m, params.L, params.r
     return (
         m * L * r,  # mLr: -mLr cos x2 is the diagonal of D, mLr x4^2 sin x2 is in H
@@ -129,7 +138,12 @@ def accelerations(x1, x2, x3, x4, u, consts):
 
     ``consts`` is :func:`model_constants`.  This is the body of :func:`dynamics`, written on
     components so that the batched kernels carry the state as four arrays (structure of arrays).
+    The full model's constants (:class:`~ripjax.furuta.FurutaConstants`) go to
+    :func:`ripjax.furuta.furuta_accelerations`.
     """
+    if isinstance(consts, FurutaConstants):
+        s, c = sincos(x2)
+        return furuta_accelerations(x1, s, c, x3, x4, u, consts)
     mLr, b, e, mgL, Km, Be, Kf = consts
     s, c = sincos(x2)
     # D = [[a, b], [e, a]] with a = -m L r cos x2 (eq. 6)

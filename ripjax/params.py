@@ -69,7 +69,8 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Params", "PAPER_PARAMS", "PARAM_UNITS", "PARAM_BOUND", "PAPER_PARAMS_FILE", "load_params",
+__all__ = ["Params", "PAPER_PARAMS", "PARAM_UNITS", "PARAM_BOUND", "PAPER_PARAMS_FILE", "load_params", "MODELS",
+           "PAPER_KEYS", "FURUTA_KEYS", "model_keys", "preset_names", "PRESETS_DIR",
            "params_from_mapping", "params_to_toml"]
 
 PARAM_UNITS = {
@@ -81,10 +82,38 @@ PARAM_UNITS = {
     "Be": "N m s/rad",
     "Km": "N m/V",
     "Kf": "N m/rad",
+    "Bp": "N m s/rad",
+    "tau_c_arm": "N m",
+    "tau_c_pend": "N m",
+    "u_deadband": "V",
 }
 
+MODELS = ("paper", "furuta", "furuta_point_mass")
+"""The plant models: ``"paper"`` (eqs. 4-8, the default), ``"furuta"`` (the full rigid-body model of
+docs/furuta.md, uniform rod) and ``"furuta_point_mass"`` (the same with the point-mass ``m L^2`` in the
+arm's ``sin^2`` inertia and the couplings, as Quanser's workbook and gym-brt write it)."""
+
+PAPER_KEYS = ("m", "r", "L", "g", "Je", "Be", "Km", "Kf")
+"""The parameters of the paper's model (Table 1)."""
+
+FURUTA_KEYS = PAPER_KEYS + ("Bp", "tau_c_arm", "tau_c_pend", "u_deadband")
+"""The parameters of the full model: Table 1's eight plus pendulum viscous friction ``Bp``, the Coulomb
+torques of the arm and the pendulum and the motor's voltage dead-band (all default 0)."""
+
+_EXTRA = FURUTA_KEYS[len(PAPER_KEYS):]
 _POSITIVE = ("m", "r", "L", "g", "Je")
-_NON_NEGATIVE = ("Be", "Kf")
+_NON_NEGATIVE = ("Be", "Kf", "Bp", "tau_c_arm", "tau_c_pend", "u_deadband")
+
+
+def model_keys(model: str) -> tuple:
+    """The parameter keys of ``model`` (one of :data:`MODELS`)."""
+    _check_model(model)
+    return PAPER_KEYS if model == "paper" else FURUTA_KEYS
+
+
+def _check_model(model) -> None:
+    if not isinstance(model, str) or model not in MODELS:
+        raise InputError(f"unknown model {model!r}; expected one of {', '.join(map(repr, MODELS))}")
 
 
 PARAM_BOUND = (1e-6, 1e6)
@@ -184,31 +213,58 @@ class Params:
     Be: float
     Km: float
     Kf: float
+    Bp: float = 0.0
+    tau_c_arm: float = 0.0
+    tau_c_pend: float = 0.0
+    u_deadband: float = 0.0
+    model: str = dataclasses.field(default="paper", metadata=dict(static=True))
+    """The plant model (static: the PyTree's auxiliary data, so jit specialises on it), see :data:`MODELS`."""
 
     def __post_init__(self):
-        for f in dataclasses.fields(self):
-            _check_field(f.name, getattr(self, f.name))
+        _check_model(self.model)
+        for name in FURUTA_KEYS:
+            _check_field(name, getattr(self, name))
+        if self.model == "paper":
+            for name in _EXTRA:
+                v = getattr(self, name)
+                if not isinstance(v, jax.core.Tracer) and np.ndim(v) == 0 and float(v) != 0.0:
+                    raise InputError(f"Params.{name} is a parameter of the full model (model='furuta'); the paper's "
+                                     f"model has none, got {name}={float(v)!r} with model='paper'")
 
     def replace(self, **changes) -> Params:
         """A copy with some fields changed (validated like the constructor)."""
-        unknown = set(changes) - set(PARAM_UNITS)
+        unknown = set(changes) - set(PARAM_UNITS) - {"model"}
         if unknown:
             raise InputError(f"unknown parameter(s) {sorted(unknown)}; expected some of {list(PARAM_UNITS)}")
         return dataclasses.replace(self, **changes)
 
-    def to_dict(self) -> dict:
-        """Plain ``{name: float}`` (for JSON/TOML records)."""
-        return {f.name: float(getattr(self, f.name)) for f in dataclasses.fields(self)}
+    def keys(self) -> tuple:
+        """The parameter names of this plant's model (:data:`PAPER_KEYS` or :data:`FURUTA_KEYS`)."""
+        return model_keys(self.model)
 
-    # PyTree protocol: unflattening must not validate (leaves may be tracers or sentinels).
+    def to_dict(self) -> dict:
+        """Plain ``{name: float}`` of the model's keys (for JSON/TOML records); the full model adds
+        ``"model": "furuta"`` (so ``Params(**p.to_dict()) == p`` for either model)."""
+        d = {k: float(getattr(self, k)) for k in self.keys()}
+        if self.model != "paper":
+            d["model"] = self.model
+        return d
+
+    # PyTree protocol: the model is static (auxiliary data) and its keys are the leaves (the paper's model:
+    # Table 1's eight, as before the full model existed); unflattening must not validate (leaves may be
+    # tracers or sentinels).
     def tree_flatten(self):
-        return tuple(getattr(self, f.name) for f in dataclasses.fields(self)), None
+        return tuple(getattr(self, k) for k in self.keys()), self.model
 
     @classmethod
     def tree_unflatten(cls, aux, children):
+        model = "paper" if aux is None else aux
         obj = object.__new__(cls)
-        for f, child in zip(dataclasses.fields(cls), children, strict=True):
-            object.__setattr__(obj, f.name, child)
+        for k in _EXTRA:
+            object.__setattr__(obj, k, 0.0)
+        for k, child in zip(model_keys(model), children, strict=True):
+            object.__setattr__(obj, k, child)
+        object.__setattr__(obj, "model", model)
         return obj
 
 
@@ -242,23 +298,43 @@ _MEANING = {
     "Be": "viscous friction on the arm rate x3",
     "Km": "motor torque per volt",
     "Kf": "torsional spring on the arm angle x1 (Table 1's motor friction constant)",
+    "Bp": "viscous friction on the pendulum rate x4",
+    "tau_c_arm": "Coulomb friction torque on the arm",
+    "tau_c_pend": "Coulomb friction torque on the pendulum",
+    "u_deadband": "motor voltage dead-band, |u| below it gives no torque",
 }
 
 
 def params_from_mapping(data, source: str = "parameters") -> Params:
-    """:class:`Params` from a mapping of the eight keys to numbers; ``source`` names it in errors."""
+    """:class:`Params` from a mapping of keys to numbers; ``source`` names it in errors.
+
+    An optional ``model`` key (a string of :data:`MODELS`, default ``"paper"``) chooses the model. The paper's
+    model takes exactly Table 1's eight keys; the full model takes those eight and optionally ``Bp``,
+    ``tau_c_arm``, ``tau_c_pend`` and ``u_deadband`` (default 0).
+    """
     if not isinstance(data, dict):
         raise InputError(f"{source}: expected a table of parameters, got {type(data).__name__}")
-    unknown = [k for k in data if k not in PARAM_UNITS]
+    model = data.get("model", "paper")
+    if not isinstance(model, str) or model not in MODELS:
+        raise InputError(f"{source}: unknown model {model!r}; expected one of {', '.join(map(repr, MODELS))}")
+    keys = model_keys(model)
+    wrong_model = [k for k in data if k in _EXTRA and k not in keys]
+    if wrong_model:
+        raise InputError(f"{source}: key(s) {', '.join(map(repr, wrong_model))} belong to the full model; the "
+                         f"paper's model has none (add model = \"furuta\" to use them)")
+    unknown = [k for k in data if k not in keys and k != "model"]
     if unknown:
         raise InputError(f"{source}: unknown key(s) {', '.join(map(repr, unknown))}; "
-                         f"expected exactly {', '.join(PARAM_UNITS)}")
-    missing = [k for k in PARAM_UNITS if k not in data]
+                         f"expected exactly {', '.join(PAPER_KEYS)}"
+                         + (f" and optionally {', '.join(_EXTRA)}" if model != "paper" else ""))
+    missing = [k for k in PAPER_KEYS if k not in data]
     if missing:
         raise InputError(f"{source}: missing key(s) {', '.join(missing)} "
                          f"({', '.join(f'{k} [{PARAM_UNITS[k]}]' for k in missing)})")
     values = {}
-    for k in PARAM_UNITS:
+    for k in keys:
+        if k not in data:
+            continue
         v = data[k]
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise InputError(f"{source}: {k} ({PARAM_UNITS[k]}) must be a number, got {v!r}")
@@ -267,17 +343,40 @@ def params_from_mapping(data, source: str = "parameters") -> Params:
         except OverflowError:  # an integer beyond float range: Params names the field
             values[k] = v
     try:
-        return Params(**values)
+        return Params(**values, model=model)
     except InputError as exc:
         raise InputError(f"{source}: {exc}") from None
 
 
+PRESETS_DIR = Path(str(resources.files("ripjax") / "data" / "presets"))
+"""Where the shipped plant presets live (``<name>.toml``, each value with its source)."""
+
+
+def preset_names() -> list:
+    """The names of the shipped plant presets (``--params NAME``)."""
+    return sorted(p.stem for p in PRESETS_DIR.glob("*.toml"))
+
+
+def _resolve(path) -> Path:
+    """A parameter file path, or a preset's file for a bare preset name."""
+    p = Path(path)
+    if p.exists() or p.suffix or len(p.parts) != 1:
+        return p
+    names = preset_names()
+    if p.name in names:
+        return PRESETS_DIR / f"{p.name}.toml"
+    raise InputError(f"unknown preset or parameter file {str(path)!r}; known presets: {', '.join(names)} "
+                     f"(or the path of a TOML file)")
+
+
 def load_params(path) -> Params:
-    """Read a plant from a TOML parameter file (see the module docstring for the layout).
+    """Read a plant from a TOML parameter file (see the module docstring for the layout), or a shipped preset
+    by name (:func:`preset_names`: ``"srv02-rotpen"``, ``"qube-servo-2"``).
 
     Raises:
         InputError: (a ``ValueError``) one line naming the file: not found, not TOML (with the line), a missing or
-            unknown key, a non-numeric value, or a non-physical value (from :class:`Params`).
+            unknown key, a non-numeric value, or a non-physical value (from :class:`Params`); an unknown preset
+            name (listing the known ones).
 
     Example:
         >>> from ripjax import load_params, PAPER_PARAMS
@@ -285,7 +384,7 @@ def load_params(path) -> Params:
         >>> load_params(PAPER_PARAMS_FILE) == PAPER_PARAMS
         True
     """
-    p = Path(path)
+    p = _resolve(path)
     if not p.exists():
         raise InputError(f"parameter file {p} not found")
     if not p.is_file():
@@ -305,7 +404,11 @@ def params_to_toml(params: Params, header: str = "") -> str:
     """TOML text that :func:`load_params` reads back to ``params`` exactly (values written by ``repr``)."""
     lines = [f"# {h}" for h in header.splitlines()] if header else []
     lines.append("# Units are SI; see ripjax/data/paper_params.toml for the meaning of each key.")
+    if params.model != "paper":
+        lines.append(f'model = "{params.model}"')
     for k, v in params.to_dict().items():
+        if k == "model":
+            continue
         value = repr(float(v)) if math.isfinite(v) else str(v)
         lines.append(f"{k} = {value:<22} # {_MEANING[k]} [{PARAM_UNITS[k]}]")
     return "\n".join(lines) + "\n"
