@@ -2,7 +2,7 @@
 CMA-ES at the same wall-clock, both from C2, on a plant-robust objective over training plants; then C2,
 the caught optima of the ideal loop and both results on held-out plants and held-out states.
 
-    python experiments/robust_search.py [--budget 300] [--plants 48] [--states 96] [--grad-states 32]
+    python experiments/robust_search.py [--budget 300] [--plants 48] [--states 128] [--grad-states 32]
     python experiments/robust_search.py --measures-only      # the reference designs alone
     python experiments/robust_search.py --report-only        # table, figure, entries from robust_search.json
 
@@ -105,7 +105,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--budget", type=float, default=300.0, help="wall-clock seconds per method (default 300)")
     ap.add_argument("--plants", type=int, default=48, help="training plants (seed 100; default 48)")
-    ap.add_argument("--states", type=int, default=96, help="training states (Sobol seed 1; default 96)")
+    ap.add_argument("--states", type=int, default=128, help="training states (Sobol seed 1; default 128)")
     ap.add_argument("--grad-states", type=int, default=32, help="of those, the gradient's (default 32)")
     ap.add_argument("--lr", type=float, default=0.05)
     ap.add_argument("--out", default=str(ROOT / "results" / "rig"))

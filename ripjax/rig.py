@@ -437,8 +437,8 @@ def _default_states(n: int, seed: int = 0) -> np.ndarray:
     upper = (math.pi, math.pi / 2, 5.0, 10.0)
     if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
         raise InputError(f"the number of states must be a whole number >= 1, got {n!r}")
-    m = int(math.ceil(math.log2(n)))
-    return qmc.scale(qmc.Sobol(d=4, scramble=True, seed=seed).random_base2(m), lower, upper)
+    m = int(math.ceil(math.log2(n)))  # exactly n: the first n of the balanced 2**m (no silent rounding up)
+    return qmc.scale(qmc.Sobol(d=4, scramble=True, seed=seed).random_base2(m)[: int(n)], lower, upper)
 
 
 def rig_measures(K, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0, n_states: int = 4096, x0=None,

@@ -69,7 +69,7 @@ With --rig: the robust search of ripjax.search.robust on the sampled rig instead
 indicator, straight-through quantiser, gradients from the first third of the training states; --steps,
 default 60), from --init (C1, C2
 or four poles), on --plants training plants (--plant-seed, default 100; default 48) x --n-train Sobol
-states (seed 1, default 96), designed on the linearisation of --params (Table 1 by default; the plants are drawn
+states (seed 1, default 128), designed on the linearisation of --params (Table 1 by default; the plants are drawn
 around it within the rig profile's tolerances).  The objective is half the mean caught fraction over
 the training plants plus half the mean over their worst quarter (ripjax.search.robust.DEFAULT_AGGREGATE).
 The result (poles, K, u_max, the rig profile) gets robust_measures on held-out plants (--validation-plants, seed 0) and
@@ -149,7 +149,7 @@ def add_arguments(p) -> None:
     p.add_argument("--lr", type=positive_float, default=0.05, action=Given,
                    help="Adam learning rate on theta (default 0.05)")
     p.add_argument("--n-train", type=integer(1), default=1024, action=Given,
-                   help="training states (Sobol, seed 1; default 1024, with --rig 96)")
+                   help="training states (Sobol, seed 1, exactly this many; default 1024, with --rig 128)")
     p.add_argument("--n-validation", type=integer(1), default=2**14, action=Given,
                    help="validation states (Sobol, seed 0; default 16384, with --rig 4096)")
     p.add_argument("--eval-every", type=integer(1), default=5, action=Given,
@@ -382,7 +382,7 @@ def _run_rig(args) -> int:
     check_steps(args)
     rig = load_rig_option(args)
     load_params(args)  # a bad --params is one line before any work
-    n_train = args.n_train if given(args, "n_train") else 96
+    n_train = args.n_train if given(args, "n_train") else 128
     n_validation = args.n_validation if given(args, "n_validation") else 4096
     with as_input_error():
         init = resolve_poles(args.init)

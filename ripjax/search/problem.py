@@ -47,11 +47,13 @@ DEFAULT_REGION = RegionBox()
 
 
 def sobol_states(n: int, region: RegionBox = DEFAULT_REGION, seed: int = 0) -> np.ndarray:
-    """``n`` scrambled-Sobol states in ``region`` (``n`` rounded up to a power of two), (n, 4) float64."""
+    """Exactly ``n`` scrambled-Sobol states in ``region``, (n, 4) float64: the first ``n`` points of the
+    seeded sequence of ``2**ceil(log2 n)`` points (for a power of two, the whole balanced set; fewer
+    points are a prefix of it, so a smaller set is a subset of a larger one with the same seed)."""
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
         raise InputError(f"the number of states must be a whole number >= 1, got {n!r}")
     m = int(math.ceil(math.log2(n)))
-    pts = qmc.Sobol(d=4, scramble=True, seed=seed).random_base2(m)
+    pts = qmc.Sobol(d=4, scramble=True, seed=seed).random_base2(m)[: int(n)]
     return qmc.scale(pts, region.lower, region.upper)
 
 
