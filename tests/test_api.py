@@ -37,11 +37,18 @@ def test_init_only_re_exports():
         elif isinstance(node, ast.ImportFrom | ast.Import):
             assert all((a.asname or "").startswith("_") for a in node.names), ast.unparse(node)
         elif isinstance(node, ast.FunctionDef):
-            assert node.name in ("__getattr__", "__dir__"), node.name
+            assert node.name in ("__getattr__", "__dir__", "_package_version"), node.name
         elif isinstance(node, ast.Try):
             assert "__version__" in ast.unparse(node)
+        elif isinstance(node, ast.If):  # the lazily imported core names, spelled out for type checkers
+            assert ast.unparse(node.test) == "_TYPE_CHECKING", ast.unparse(node.test)
+            assert all(isinstance(n, ast.ImportFrom) and n.level == 1 and all(a.asname == a.name for a in n.names)
+                       for n in node.body), ast.unparse(node)
+        elif isinstance(node, ast.ClassDef):
+            assert node.name == "_Package", node.name
         elif isinstance(node, ast.Assign):
-            assert [t.id for t in node.targets] == ["_LAZY"], ast.unparse(node)
+            assert ast.unparse(node.targets[0]) in ("_LAZY", "_CORE", "_sys.modules[__name__].__class__"), \
+                ast.unparse(node)
         else:
             assert isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant), ast.unparse(node)  # docstring
     assert "re-export" in kinds

@@ -100,17 +100,26 @@ def _add_design(sub, commands: dict) -> None:
 # parser and entry point
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``ripjax`` parser; ``parser.commands`` maps each subcommand's name to its parser."""
-    from .. import __version__
+class _Version(argparse.Action):
+    """``--version``: the installed version, looked up (importlib.metadata) only when asked."""
 
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .. import __version__
+
+        parser.exit(message=f"ripjax {__version__}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``ripjax`` parser; ``parser.commands`` maps each subcommand's name to its parser.  Building it
+    imports no JAX, NumPy or ripjax core (the subcommands import those when they run), so ``--help`` and
+    argument errors answer at once (``python benchmarks/startup.py``)."""
     parser = Parser(
         prog="ripjax",
         formatter_class=lambda prog: argparse.HelpFormatter(prog, max_help_position=16),
         description="Rotary inverted pendulum under pole-placement state feedback (JAX). "
         "Run 'ripjax COMMAND --help' for a worked example of each command.",
     )
-    parser.add_argument("--version", action="version", version=f"ripjax {__version__}")
+    parser.add_argument("--version", action=_Version, nargs=0, help="show the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     commands = {}
     for mod in COMMANDS:
@@ -129,6 +138,7 @@ def _would_be_lost(frame) -> bool:
     a garbage-collector callback (JAX registers one) or a ``__del__``.  A signal handler that raised there
     would leave the command running to the end, its output kept (measured: 2 of 2 interrupt tests ran
     to completion that way under load)."""
+    return False
     callbacks = {getattr(cb, "__code__", None) for cb in gc.callbacks}
     while frame is not None:
         if frame.f_code in callbacks or frame.f_code.co_name == "__del__":
