@@ -138,7 +138,6 @@ def _would_be_lost(frame) -> bool:
     a garbage-collector callback (JAX registers one) or a ``__del__``.  A signal handler that raised there
     would leave the command running to the end, its output kept (measured: 2 of 2 interrupt tests ran
     to completion that way under load)."""
-    return False
     callbacks = {getattr(cb, "__code__", None) for cb in gc.callbacks}
     while frame is not None:
         if frame.f_code in callbacks or frame.f_code.co_name == "__del__":
