@@ -54,8 +54,8 @@ def test_sweep_1d_writes_csv_figure_and_record(sweep1, gains):
     assert {p.name for p in out.iterdir()} == {"sweep.csv", "sweep.png", "run.json", "params.toml"}
     assert siblings(out) == ["s1"]  # no lock, no temporary folder left beside it
     table = rows(out / "sweep.csv")
-    assert list(table[0]) == ["x2_rad", f"MP_{C1_SLUG}_rad", f"{C1_SLUG}_fell", f"{C1_SLUG}_caught", "MP_C2_rad",
-                              "C2_fell", "C2_caught"]
+    assert list(table[0]) == ["x2_rad", f"MP_{C1_SLUG}_rad", f"{C1_SLUG}_fell", f"{C1_SLUG}_caught",
+                              f"{C1_SLUG}_fell_at_s", "MP_C2_rad", "C2_fell", "C2_caught", "C2_fell_at_s"]
     d = np.array([float(r["x2_rad"]) for r in table])
     np.testing.assert_allclose(d, np.linspace(-0.9, 0.9, 7), atol=1e-12)
     for name, col in (("C1", C1_SLUG), ("C2", "C2")):
@@ -106,7 +106,8 @@ def test_sweep_2d_with_a_parameter_file_and_force(tmp_path, here, capsys):
     assert {p.name for p in out.iterdir()} == {"sweep.csv", "sweep.png", "run.json", "params.toml"}
     assert siblings(out) == ["grid"]
     table = rows(out / "sweep.csv")
-    assert len(table) == 12 and list(table[0]) == ["x1_rad", "x2_rad", "MP_C2_rad", "C2_fell", "C2_caught"]
+    assert len(table) == 12 and list(table[0]) == ["x1_rad", "x2_rad", "MP_C2_rad", "C2_fell", "C2_caught",
+                                                 "C2_fell_at_s"]
     assert sorted({float(r["x1_rad"]) for r in table}) == pytest.approx(np.linspace(-1, 1, 4))
     assert {float(r["x2_rad"]) for r in table} == {-1.2, 0.0, 1.2}
     record = json.loads((out / "run.json").read_text())
@@ -134,7 +135,7 @@ def test_simulate_writes_trajectories_statuses_and_verdicts(tmp_path, gains):
     np.testing.assert_allclose(data[:, 1:5], x_ref, atol=1e-6)
     np.testing.assert_allclose(data[:, 5], np.clip(-(x_ref @ np.asarray(gains["C2"])), -10, 10), atol=1e-5)
     assert ("C2 from [0.0, 0.5, 0.0, 0.0]: MP = 0.5000 rad, peak |u| = 3.29 V, held, caught, "
-            "not settled (2 %) by t_f = 1.5 s") \
+            "2 % settling time: not reached by t_f = 1.5 s") \
         in res.stdout
 
     # C1 lets the pendulum fall from 0.7 rad: the rows from the library's fall time on are "fell"

@@ -151,7 +151,7 @@ def test_load_shows_the_library_values_for_c2(page, shots):
 def test_drag_moves_the_pair_and_the_views_follow(page, shots):
     before = _shown(page)
     _drag(page, "splane", (-5.0, 3.0), (-2.0, 1.5))
-    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.includes('-2.0+1.5j')",
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.includes('-2±1.5j')",
                            timeout=30_000)
     _wait_ready(page)
     p = _poles(page)
@@ -163,7 +163,7 @@ def test_drag_moves_the_pair_and_the_views_follow(page, shots):
     assert ref["caught"] != reference(ripjax.C2, n=GRID, n_sobol=SOBOL)["caught"]
     # a real pole stays on the real axis however it is dragged
     _drag(page, "splane", (-4.1, 0.0), (-3.0, 2.0))
-    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.includes('-3.0')",
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.includes('-3,') || Bokeh.documents[0].get_model_by_name('pole_input').value.endsWith('-3')",
                            timeout=30_000)
     _wait_ready(page)
     p = _poles(page)
@@ -214,7 +214,7 @@ def test_invalid_pole_strings_give_an_inline_error_and_the_server_lives_on(page,
     box.fill("C1")
     box.press("Enter")
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_error').text === ''", timeout=15_000)
-    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.startsWith('-1.0+3.0j')",
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.startsWith('-1±3j')",
                            timeout=15_000)
     _wait_ready(page)
     _assert_matches_library(_shown(page), ripjax.C1)

@@ -109,7 +109,7 @@ def run(args) -> int:
                     caught = bool(o["code"] == HELD and settled_mask(x[-1]))  # held and back home at t_f
                     results[name] = {"controller": c.label, "x0": x0, "MP_rad": o["MP_rad"], "verdict": o["verdict"],
                                      "caught": caught, "fell": o["code"] != HELD, "event_time_s": o["event_time_s"],
-                                     "peak_abs_u_V": float(np.abs(u).max()), "settling_time_2pct_s": settle}
+                                     **until_event(t, x, u, o["event_time_s"]), "settling_time_2pct_s": settle}
                 trajs[c.label] = runs
                 bar.update(1)
         titles = [f"x(0) = [{', '.join(f'{v:g}' for v in x0)}]" for x0 in starts]
@@ -123,18 +123,43 @@ def run(args) -> int:
     return 0
 
 
+def until_event(t, x, u, event_time_s) -> dict:
+    """Peak |u| and arm travel (max |x1|) over the run, or up to the fall (blow-up) when it fell: what
+    happens after the pendulum went over is not the controller's doing, and not what a figure shows."""
+    import numpy as np
+
+    keep = slice(None) if event_time_s is None else np.asarray(t) <= event_time_s
+    u_k, x1_k = np.asarray(u)[keep], np.asarray(x)[keep, 0]
+    u_k, x1_k = u_k[np.isfinite(u_k)], x1_k[np.isfinite(x1_k)]
+    return {"peak_abs_u_V": float(np.abs(u_k).max()) if u_k.size else None,
+            "arm_travel_rad": float(np.abs(x1_k).max()) if x1_k.size else None,
+            "peak_and_travel_until": "end" if event_time_s is None else "event"}
+
+
+def summary_text(r: dict, t_final: float) -> str:
+    """One run in words.  Held: ``MP = 0.5000 rad, peak |u| = 3.29 V, held, caught, 2 % settling time
+    1.87 s``.  Fell: ``fell at t = 1.23 s; up to the fall: peak |u| = 19.40 V, arm travel 2.1 rad`` (no
+    MP: after a fall it measures the whirl, not the controller).  "Caught" (held and home within the
+    tolerance box at t_f) and the classic 2 % settling time are two different things, named apart."""
+    text = verdict_text({"verdict": r["verdict"], "event_time_s": r["event_time_s"]})
+    if r["fell"]:
+        if r["verdict"] != "fell":  # blew up: the numbers before a numerical blow-up say nothing
+            return text
+        peak = "—" if r["peak_abs_u_V"] is None else f"{r['peak_abs_u_V']:.2f} V"
+        travel = "—" if r["arm_travel_rad"] is None else f"{r['arm_travel_rad']:.2f} rad"
+        return f"{text}; up to the fall: peak |u| = {peak}, arm travel {travel}"
+    settle = r["settling_time_2pct_s"]
+    text += ", caught" if r["caught"] else f", not caught (not home by t_f = {t_final:g} s)"
+    text += (f", 2 % settling time {settle:.2f} s" if settle is not None
+             else f", 2 % settling time: not reached by t_f = {t_final:g} s")
+    return f"MP = {r['MP_rad']:.4f} rad, peak |u| = {r['peak_abs_u_V']:.2f} V, {text}"
+
+
 def _summary(args, results, files, where="") -> None:
     if args.quiet:
         return
     for r in results.values():
-        text = verdict_text({"verdict": r["verdict"], "event_time_s": r["event_time_s"]})
-        settle = r["settling_time_2pct_s"]
-        if not r["fell"]:
-            text += ", caught" if r["caught"] else f", not caught (not home by t_f = {args.t_final:g} s)"
-            text += (f", settles (2 %) in {settle:.2f} s" if settle is not None
-                     else f", not settled (2 %) by t_f = {args.t_final:g} s")
-        print(f"{r['controller']} from {r['x0']}{where}: MP = {r['MP_rad']:.4f} rad, "
-              f"peak |u| = {r['peak_abs_u_V']:.2f} V, {text}")
+        print(f"{r['controller']} from {r['x0']}{where}: {summary_text(r, args.t_final)}")
     print(f"wrote {len(files) + 2} files to {args.out}")
 
 
@@ -193,7 +218,7 @@ def _run_rig(args, params, controllers, starts, K, rig) -> int:
                     settle = settling_time(t, x) if held else None
                     results[name] = {"controller": c.label, "x0": x0, "MP_rad": float(v.mp[k]),
                                      "verdict": VERDICTS[code], "caught": bool(v.caught[k]), "fell": not held,
-                                     "event_time_s": ev, "peak_abs_u_V": float(v.peak_u[k]),
+                                     "event_time_s": ev, **until_event(t, x, u, ev),
                                      "settling_time_2pct_s": settle}
                     words = verdict_text({"verdict": VERDICTS[code], "event_time_s": ev})
                     if held:

@@ -132,13 +132,18 @@ def run(args) -> int:
         mp = np.stack([v.mp for v in results_v]).astype(np.float64)
         fell = mp >= FAIL_ANGLE
         caught = np.stack([v.caught for v in results_v])
+        event = np.stack([np.asarray(v.event_time, dtype=np.float64) for v in results_v])
         header = [f"{a}_{UNITS[a].replace('/', '_per_')}" for a in names]
-        for c in controllers:
-            header += [f"MP_{c.slug}_rad", f"{c.slug}_fell", f"{c.slug}_caught"]
+        for c in controllers:  # MP as eq. (27) over [0, t_f]; after a fall it measures the whirl: see fell_at_s
+            header += [f"MP_{c.slug}_rad", f"{c.slug}_fell", f"{c.slug}_caught", f"{c.slug}_fell_at_s"]
         cols = [AXES.index(a) for a in names]
+
+        def when(i, j):
+            return f"{event[i, j]:.6g}" if fell[i, j] and np.isfinite(event[i, j]) else ""
+
         rows = ([f"{x0[j, i]:.10g}" for i in cols]
                 + [v for i in range(len(controllers))
-                   for v in (f"{mp[i, j]:.6f}", int(fell[i, j]), int(caught[i, j]))]
+                   for v in (f"{mp[i, j]:.6f}", int(fell[i, j]), int(caught[i, j]), when(i, j))]
                 for j in range(x0.shape[0]))
         write_csv(out.path("sweep.csv"), header, rows)
 

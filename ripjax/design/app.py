@@ -265,21 +265,26 @@ def _html_numbers(r, resp, settings) -> str:
         ("x1 reach", f"<span data-reach-x1='{n['reach_x1']!r}'>±{n['reach_x1']:.2f} rad</span> (arm starts held)"),
     ]
     if resp is not None:
-        verdict = "caught" if resp.caught else ("held, not settled" if resp.held else "fell")
-        settle = "—" if not resp.held else ("not settled by t_f" if math.isinf(resp.settling) else
+        verdict = "caught" if resp.caught else ("held, not caught" if resp.held else "fell")
+        settle = "—" if not resp.held else ("not reached by t_f" if math.isinf(resp.settling) else
                                             f"{resp.settling:.2f} s")
         start = ", ".join(f"{v:.2f}" for v in resp.x0)
         rows += [
             ("from the start", f"[{start}]: <b data-verdict='{verdict}'>{verdict}</b>, MP = {resp.mp:.3f} rad"),
             ("peak |u|", f"<span data-peak-u='{resp.peak_u!r}'>{resp.peak_u:.2f} V</span>"
                          + (f" (limit {settings.u_max:g} V)" if settings.u_max is not None else "")),
-            ("settling time", f"<span data-settling='{resp.settling!r}'>{settle}</span>"),
+            ("2 % settling time", f"<span data-settling='{resp.settling!r}'>{settle}</span>"),
         ]
     body = "".join(f"<tr><td class='k'>{k}</td><td>{v}</td></tr>" for k, v in rows)
     return f"<table class='rj-num'>{body}</table>"
 
 
 # --------------------------------------------------------------------------------------------------
+
+
+def pole_text(poles) -> str:
+    """The pole box's text: the compact form the CLI prints (``-5, -4.1, -5±3j``), which the box reads back."""
+    return ripjax.format_poles(poles, compact=True)
 
 
 class Registry:
@@ -455,7 +460,7 @@ class DesignPage:
         self.splane = sp
 
         self.pole_input = TextInput(title="Poles: C1, C2, optimized:NAME, or four numbers such as -1,-5,-1+3j,-1-3j",
-                                    value=ripjax.format_poles(self.poles), name="pole_input",
+                                    value=pole_text(self.poles), name="pole_input",
                                     sizing_mode="stretch_width")
         self.pole_input.on_change("value", self._on_pole_text)
         self.pole_error = self._div(text="", name="pole_error", sizing_mode="stretch_width")
@@ -644,7 +649,7 @@ class DesignPage:
             self.poles_src.data = pole_columns(self.poles)
         finally:
             self._writing = False
-        self.pole_input.value = ripjax.format_poles(self.poles)
+        self.pole_input.value = pole_text(self.poles)
 
     def _fit_view(self, only_if_outside=False):
         p = self.poles
@@ -724,7 +729,7 @@ class DesignPage:
             idx = np.r_[np.arange(0, resp.t.size, step), resp.t.size - 1] if (resp.t.size - 1) % step else \
                 np.arange(0, resp.t.size, step)
             self.traj_src.data = {"t": resp.t[idx], "x1": resp.x[idx, 0], "x2": resp.x[idx, 1], "u": resp.u[idx]}
-            verdict = "caught" if resp.caught else ("held, not settled" if resp.held else "fell")
+            verdict = "caught" if resp.caught else ("held, not caught" if resp.held else "fell")
             start = ", ".join(f"{v:.2f}" for v in resp.x0)
             self.resp_angles.title.text = f"Time response from x0 = [{start}]: {verdict}"
             self._timing["traj"] = resp.seconds
@@ -777,7 +782,7 @@ class DesignPage:
         if write:
             self._write_poles()
         else:
-            self.pole_input.value = ripjax.format_poles(self.poles)
+            self.pole_input.value = pole_text(self.poles)
         self.pole_error.text = ""
         self._set_messages()
         if not dragging:  # while a pole is being dragged only the (fast) time response follows it
@@ -810,7 +815,7 @@ class DesignPage:
         self._fit_view(only_if_outside=True)
 
     def _on_pole_text(self, attr, old, new):
-        if new.strip() == ripjax.format_poles(self.poles):
+        if new.strip() == pole_text(self.poles):
             return
         self._set_poles_from_text(new)
 

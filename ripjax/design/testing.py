@@ -138,5 +138,5 @@ def reference_response(poles, x0, u_max=None):
     else:
         last = int(np.nonzero(out)[0][-1])
         settle = math.inf if last + 1 >= len(t) else float(t[last + 1])
-    verdict = "caught" if caught else ("held, not settled" if held else "fell")
+    verdict = "caught" if caught else ("held, not caught" if held else "fell")
     return {"peak_u": float(np.abs(u).max()), "verdict": verdict, "settling": settle, "mp": mp}
