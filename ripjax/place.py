@@ -67,7 +67,7 @@ from .errors import InputError, PlacementError
 from .linearize import controllability_matrix
 
 __all__ = ["place", "place_from_coefficients", "placement_error", "characteristic_coefficients", "default_rtol",
-           "check_conjugate_pairs", "PLACE_RTOL", "PLACE_RTOL_FLOAT32", "C1", "C2"]
+           "check_conjugate_pairs", "check_pole_set", "plant_matrices", "PLACE_RTOL", "PLACE_RTOL_FLOAT32", "C1", "C2"]
 
 C1 = np.array([-1.0, -5.0, -1.0 + 3.0j, -1.0 - 3.0j])
 """Controller C1 of the paper: poles {-1, -5, -1 +/- 3i}."""
@@ -106,12 +106,14 @@ def _fmt_all(poles) -> str:
     return "[" + ", ".join(_fmt(p) for p in np.sort_complex(np.asarray(poles, np.complex128))) + "]"
 
 
-def check_conjugate_pairs(poles: np.ndarray, where: str | None = None) -> None:
-    """Raise :class:`~ripjax.errors.InputError` unless every pole has a conjugate partner (a real pole is
-    its own; tolerance ``1e-8 max(1, |p|)``).  ``where`` names the set in the message."""
-    p = np.asarray(poles, np.complex128).ravel()
-    tol = 1e-8 * max(1.0, float(np.abs(p).max()))
-    free = np.abs(p.imag) > tol  # complex poles not yet paired
+def _pair_up(p: np.ndarray, where: str | None) -> np.ndarray:
+    """``p`` with near-real poles made real and every complex pole's partner its exact conjugate; raises
+    :class:`~ripjax.errors.InputError` when a complex pole has no partner (tolerance ``1e-8 max(1, |p|)``)."""
+    p = np.array(p, np.complex128).ravel()
+    tol = 1e-8 * max(1.0, float(np.abs(p).max())) if p.size else 0.0
+    near_real = np.abs(p.imag) <= tol
+    p[near_real] = p[near_real].real  # a pole within the tolerance of the real axis IS real
+    free = ~near_real  # complex poles not yet paired
     for i in np.flatnonzero(free):
         if not free[i]:
             continue
@@ -122,14 +124,34 @@ def check_conjugate_pairs(poles: np.ndarray, where: str | None = None) -> None:
             raise InputError(f"poles must come in conjugate pairs (closed under complex conjugation): {_fmt(p[i])} "
                              f"has no partner {_fmt(np.conj(p[i]))} in {where or _fmt_all(p)}")
         free[j] = False
+        mid = complex((p[i].real + p[j].real) / 2, (abs(p[i].imag) + abs(p[j].imag)) / 2)
+        p[i], p[j] = (mid, mid.conjugate()) if p[i].imag > 0 else (mid.conjugate(), mid)
+    return p
 
 
-def _check_poles(poles: np.ndarray, n: int) -> None:
-    if poles.ndim != 1 or poles.shape[0] != n:
-        raise InputError(f"expected {n} poles (one per state), got shape {poles.shape}")
-    if not np.all(np.isfinite(poles)):
-        raise InputError(f"poles must be finite, got {poles.tolist()}")
-    check_conjugate_pairs(poles)
+def check_conjugate_pairs(poles: np.ndarray, where: str | None = None) -> None:
+    """Raise :class:`~ripjax.errors.InputError` unless every pole has a conjugate partner (a real pole is
+    its own; tolerance ``1e-8 max(1, |p|)``).  ``where`` names the set in the message."""
+    _pair_up(poles, where)
+
+
+def check_pole_set(poles, n: int = 4, where: str | None = None) -> np.ndarray:
+    """The one pole-set validation (``place``, ``parse_poles`` and so the CLI's ``--poles``, the designer).
+
+    ``n`` finite poles closed under complex conjugation; returns them as a (n,) complex array in which a
+    pole within ``1e-8 max(1, |p|)`` of the real axis is exactly real (``-1+1e-10j`` *is* ``-1``) and the
+    members of each pair are exact conjugates.  One-line :class:`~ripjax.errors.InputError` otherwise.
+    """
+    try:
+        p = np.asarray(poles, dtype=np.complex128)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"poles must be {n} numbers, got {type(poles).__name__}") from None
+    p = p.ravel() if p.ndim == 2 and 1 in p.shape else p
+    if p.ndim != 1 or p.shape[0] != n:
+        raise InputError(f"expected {n} poles (one per state), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise InputError(f"poles must be finite, got {where or p.tolist()}")
+    return _pair_up(p, where)
 
 
 def characteristic_coefficients(poles):
@@ -237,6 +259,23 @@ def placement_error(A, B, K, poles):
     return _poly_error_jax(jnp.linalg.eigvals(Acl), poles.astype(jnp.result_type(poles.dtype, jnp.complex64)))
 
 
+def _controllability(A: np.ndarray, B: np.ndarray) -> tuple[int, float]:
+    """``(rank, condition number)`` of the controllability matrix with its columns scaled to unit length.
+
+    The scaling makes the test independent of units: a plant whose ``B``, ``AB``, ... differ by many orders
+    of magnitude (small masses, fast poles) is not called uncontrollable for that alone; its condition
+    number says how nearly uncontrollable it is."""
+    W = _ctrb(A, B)
+    norms = np.linalg.norm(W, axis=0)
+    if not np.all(np.isfinite(norms)):
+        return 0, np.inf
+    if np.any(norms == 0):
+        return int(np.linalg.matrix_rank(W)), np.inf
+    sv = np.linalg.svd(W / norms, compute_uv=False)
+    tol = sv[0] * W.shape[0] * np.finfo(np.float64).eps
+    return int(np.sum(sv > tol)), float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
+
+
 def _concrete_matrices(A, B):
     """``A`` (n, n) and ``B`` (n, 1) as checked float64 NumPy arrays (plus the 64-bit flag)."""
     from ._checks import real_array
@@ -251,8 +290,7 @@ def _concrete_matrices(A, B):
     if not (np.all(np.isfinite(A64)) and np.all(np.isfinite(B64))):
         raise InputError("A and B must be finite")
     B64 = B64.reshape(n, 1)
-    W = _ctrb(A64, B64)
-    rank = int(np.linalg.matrix_rank(W))
+    rank, _ = _controllability(A64, B64)
     if rank < n:
         raise InputError(f"(A, B) is not controllable: rank of [B AB ... A^{n - 1}B] is {rank}, expected {n}; "
                          "pole placement is impossible")
@@ -261,13 +299,11 @@ def _concrete_matrices(A, B):
 
 def _concrete_poles(poles, n: int) -> np.ndarray:
     try:
-        p = np.asarray(poles, dtype=np.complex128)
-    except (TypeError, ValueError):
+        np.asarray(poles, dtype=np.complex128)
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"poles must be {n} numbers (or a pole string such as 'C2'), got "
                          f"{type(poles).__name__}") from None
-    p = p.ravel() if p.ndim == 2 and 1 in p.shape else p
-    _check_poles(p, n)
-    return p
+    return check_pole_set(poles, n)
 
 
 def _warn_unstable(p: np.ndarray) -> None:
@@ -277,11 +313,15 @@ def _warn_unstable(p: np.ndarray) -> None:
                       "stable", UserWarning, stacklevel=3)
 
 
-def _failure(A, K, p, achieved, err, rtol) -> PlacementError:
+def _failure(A, B, K, p, achieved, err, rtol) -> PlacementError:
     rho = float(np.abs(p).max())
+    _, cond = _controllability(A, B)
     open_loop = float(np.abs(np.linalg.eigvals(A)).max())
     worst = max(min(abs(a - q) for a in achieved) for q in p) / max(rho, 1e-300)
-    if rho > 10 * max(open_loop, 1.0):
+    if cond > 1e8:
+        hint = (f"the plant is nearly uncontrollable (condition number {cond:.2g} of the column-scaled "
+                "controllability matrix [B AB A^2B A^3B]): check the parameters")
+    elif rho > 10 * max(open_loop, 1.0):
         hint = (f"poles this fast (|p| up to {rho:.3g}, the open loop's up to {open_loop:.3g}) are ill-conditioned "
                 f"(|K| up to {np.abs(K).max():.2g}): choose slower poles")
     else:
@@ -300,6 +340,27 @@ def _warn_float32_once() -> None:
         warnings.warn("ripjax.place: traced call with 64-bit input while jax_enable_x64 is off: the gain is "
                       "float32 (placement errors ~1e-6..1e-3); call place outside jit for a float64 NumPy gain, "
                       "or enable x64", UserWarning, stacklevel=3)
+
+
+def plant_matrices(params=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` of the plant's linearisation in NumPy float64 whatever JAX's precision, for placement.
+
+    The paper's model: the closed form :func:`ripjax.linearize.linearize_float64` (a float32 ``jacfwd`` of a
+    small plant, m = r = L = g = Je = 1e-6, gives NaN rows); another model: :func:`ripjax.linearize` (jitted)
+    in the working precision, as float64.  Used by the CLI and the designer before :func:`place`."""
+    from .linearize import linearize, linearize_float64
+    from .params import PAPER_PARAMS
+
+    params = PAPER_PARAMS if params is None else params
+    if getattr(params, "model", "paper") == "paper":
+        A, B, _, _ = linearize_float64(params)
+    else:
+        A, B, _, _ = jax.jit(linearize)(params)
+    A, B = np.asarray(A, np.float64), np.asarray(B, np.float64)
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        raise InputError("the plant's linearisation is not finite in this precision; check the parameters or run "
+                         "in float64")
+    return A, B
 
 
 def place(A, B, poles, *, rtol: float | None = None, return_error: bool = False):
@@ -369,7 +430,7 @@ def place(A, B, poles, *, rtol: float | None = None, return_error: bool = False)
             return K, err
         tol = PLACE_RTOL if rtol is None else float(rtol)
         if not err <= tol:
-            raise _failure(A64, K, p, achieved, err, tol)
+            raise _failure(A64, B64, K, p, achieved, err, tol)
         return K
 
     if wide:

@@ -35,8 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import InputError
-from .place import C1, C2, check_conjugate_pairs
+from .errors import InputError, quoted
+from .place import C1, C2, check_pole_set
 
 __all__ = [
     "DEFAULT_OPTIMIZED_PATH",
@@ -81,12 +81,10 @@ class PoleSet(NamedTuple):
 
 
 def _check(poles: np.ndarray, text: str) -> np.ndarray:
+    """The library's one pole-set validation (:func:`ripjax.place.check_pole_set`: a near-real pole is real)."""
     if poles.shape != (_N,):
-        raise InputError(f"expected {_N} poles, got {poles.size} in {text!r}")
-    if not np.all(np.isfinite(poles)):
-        raise InputError(f"poles must be finite, got {text!r}")
-    check_conjugate_pairs(poles, f"{text!r}")
-    return poles
+        raise InputError(f"expected {_N} poles, got {poles.size} in {quoted(text)}")
+    return check_pole_set(poles, _N, quoted(text))
 
 
 def _normalise(text: str) -> str:
@@ -95,21 +93,21 @@ def _normalise(text: str) -> str:
     for k, ch in enumerate(s):
         if ord(ch) > 127 and ch != "±":
             raise InputError(f"unexpected character {ch!r} (U+{ord(ch):04X}) at position {k + 1} in the pole list "
-                             f"{text!r}; poles are numbers, {_EXAMPLE}")
+                             f"{quoted(text)}; poles are numbers, {_EXAMPLE}")
     return s
 
 
 def _number(token: str, text: str) -> complex:
     t = token.replace(" ", "")
     if not t:
-        raise InputError(f"empty entry in the pole list {text!r}")
+        raise InputError(f"empty entry in the pole list {quoted(text)}")
     if re.fullmatch(r"[0-9eE.+\-*()iIjJ]+", t):
         t = re.sub(r"\*?[iIjJ]", "j", t)
         t = re.sub(r"(?<![0-9.])j", "1j", t)  # -1+i -> -1+1j
     try:
         return complex(t)
     except ValueError:
-        raise InputError(f"cannot read {token.strip()!r} as a number in the pole list {text!r} "
+        raise InputError(f"cannot read {quoted(token.strip())} as a number in the pole list {quoted(text)} "
                          f"({_EXAMPLE})") from None
 
 
@@ -119,10 +117,10 @@ def _entries(token: str, text: str) -> list[complex]:
         return [_number(token, text)]
     head, sep, tail = token.partition("±")
     if "±" in tail or not head.strip():
-        raise InputError(f"cannot read {token.strip()!r} in the pole list {text!r}: '±' pairs are written a±bj")
+        raise InputError(f"cannot read {quoted(token.strip())} in the pole list {quoted(text)}: '±' pairs are written a±bj")
     a, b = _number(head, text), _number(tail, text)
     if b.real != 0 or b.imag == 0:
-        raise InputError(f"cannot read {token.strip()!r} in the pole list {text!r}: after '±' comes the "
+        raise InputError(f"cannot read {quoted(token.strip())} in the pole list {quoted(text)}: after '±' comes the "
                          "imaginary part, e.g. -1±3j")
     return [a + b, a - b]
 
@@ -157,10 +155,10 @@ def _lqr_number(text: str, what: str, spec: str) -> float:
     try:
         v = float(text.strip())
     except ValueError:
-        raise InputError(f"{what}: cannot read {text.strip()!r} as a number in {spec!r} "
+        raise InputError(f"{what}: cannot read {quoted(text.strip())} as a number in {quoted(spec)} "
                          "(expected e.g. lqr:Q=diag(10,10,1,1),R=1)") from None
     if not np.isfinite(v):
-        raise InputError(f"{what} must be finite, got {text.strip()!r} in {spec!r}")
+        raise InputError(f"{what} must be finite, got {quoted(text.strip())} in {quoted(spec)}")
     return v
 
 
@@ -172,51 +170,51 @@ def parse_lqr_spec(text: str) -> tuple[np.ndarray, float, str]:
     """
     spec = text.strip()
     if spec[: len(_LQR)].lower() != _LQR:
-        raise InputError(f"an LQR pole spec starts with 'lqr:', got {spec!r}")
+        raise InputError(f"an LQR pole spec starts with 'lqr:', got {quoted(spec)}")
     body = spec[len(_LQR):].replace(" ", "")
     items, depth, cur = [], 0, ""
     for ch in body:
         depth += ch == "("
         depth -= ch == ")"
         if depth < 0:
-            raise InputError(f"unbalanced ')' in {spec!r}")
+            raise InputError(f"unbalanced ')' in {quoted(spec)}")
         if ch == "," and depth == 0:
             items.append(cur)
             cur = ""
         else:
             cur += ch
     if depth:
-        raise InputError(f"unbalanced '(' in {spec!r}")
+        raise InputError(f"unbalanced '(' in {quoted(spec)}")
     items.append(cur)
     values: dict[str, str] = {}
     for item in items:
         key, eq, value = item.partition("=")
         key = key.upper()
         if not eq or key not in ("Q", "R"):
-            raise InputError(f"expected Q=... and R=... in {spec!r}, got {item!r} "
+            raise InputError(f"expected Q=... and R=... in {quoted(spec)}, got {quoted(item)} "
                              "(e.g. lqr:Q=diag(10,10,1,1),R=1)")
         if key in values:
-            raise InputError(f"{key} is given twice in {spec!r}")
+            raise InputError(f"{key} is given twice in {quoted(spec)}")
         values[key] = value
     missing = [k for k in ("Q", "R") if k not in values]
     if missing:
-        raise InputError(f"{' and '.join(missing)} missing in {spec!r}; give both, e.g. lqr:Q=diag(10,10,1,1),R=1")
+        raise InputError(f"{' and '.join(missing)} missing in {quoted(spec)}; give both, e.g. lqr:Q=diag(10,10,1,1),R=1")
     q = values["Q"]
     m = re.fullmatch(r"diag\((.*)\)", q, flags=re.IGNORECASE)
     if m:
         entries = m.group(1).split(",")
         if len(entries) != _N:
-            raise InputError(f"Q=diag(...) needs {_N} entries, got {len(entries)} in {spec!r}")
+            raise InputError(f"Q=diag(...) needs {_N} entries, got {len(entries)} in {quoted(spec)}")
         diag = np.array([_lqr_number(e, "Q", spec) for e in entries])
         q_text = f"diag({','.join(_num_text(v) for v in diag)})"
     else:
         diag = np.full(_N, _lqr_number(q, "Q", spec))
         q_text = _num_text(diag[0])
     if np.any(diag < 0):
-        raise InputError(f"Q must be positive semi-definite: its diagonal entries must be >= 0, got {q!r} in {spec!r}")
+        raise InputError(f"Q must be positive semi-definite: its diagonal entries must be >= 0, got {quoted(q)} in {quoted(spec)}")
     r = _lqr_number(values["R"], "R", spec)
     if r <= 0:
-        raise InputError(f"R must be > 0, got {values['R']!r} in {spec!r}")
+        raise InputError(f"R must be > 0, got {quoted(values['R'])} in {quoted(spec)}")
     return np.diag(diag), r, f"lqr:Q={q_text},R={_num_text(r)}"
 
 
@@ -312,11 +310,11 @@ def resolve_poles(text: str, *, optimized_path=None, index: int = 1, params=None
         slug = "optimized_" + re.sub(r"[^A-Za-z0-9_.-]", "_", name)
         return PoleSet(f"optimized:{name}", slug, entry["poles"], text, u_max)
     if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(:.*)?", s) and not re.fullmatch(r"[iIjJ]|nan|inf", s, re.IGNORECASE):
-        raise InputError(f"unknown pole set {text.strip()!r}; expected C1, C2, lqr:Q=diag(...),R=..., "
+        raise InputError(f"unknown pole set {quoted(text.strip())}; expected C1, C2, lqr:Q=diag(...),R=..., "
                          f"optimized:NAME or four poles, {_EXAMPLE}")
     poles = _parse_list(s, text)
     if poles.size > _N and re.search(r"\s[+-]\S", s):
-        raise InputError(f"expected {_N} poles, got {poles.size} in {text!r}: in a space-separated list a sign "
+        raise InputError(f"expected {_N} poles, got {poles.size} in {quoted(text)}: in a space-separated list a sign "
                          "after a space starts a new entry (as in MATLAB), so write -1+3i or -1 + 3i, not -1 +3i")
     poles = _check(poles, text)
     label = format_poles(poles, compact=True)

@@ -7,19 +7,14 @@ where the process itself is the subject (the signal test, marked slow).
 import json
 import math
 import os
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
+from conftest import run_here
 
 import ripjax
 import ripjax.cli.output as output
 from ripjax.errors import InputError
-
-from conftest import run_here
 
 
 def one_line(capsys, command, *words):
@@ -93,3 +88,202 @@ def test_1_the_checkout_ripjax_runs_from_is_known():
     root = os.path.realpath(os.path.join(os.path.dirname(ripjax.__file__), ".."))
     if os.path.isfile(os.path.join(root, "pyproject.toml")):
         assert any(str(p) == root for p in output._checkouts())
+
+
+# ---------------------------------------------------------------- 2. rig profiles bounded to what a rig can be;
+#                                                                      non-finite measurements are "blew up"
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(counts_per_rev=1e40), "counts_per_rev must be at most 2**40"),
+    (dict(counts_per_rev=2**41), "counts_per_rev must be at most 2**40"),
+    (dict(Ts=10.0), "Ts must be a sample period in [1e-06, 1] s"),
+    (dict(Ts=1e-9), "Ts must be a sample period"),
+    (dict(omega_c=1e9), "omega_c must be a cut-off in"),
+    (dict(u_max=1e300), "u_max must be a voltage limit in"),
+    (dict(tolerance=float("inf")), "tolerance must be a fraction in [0, 1)"),
+])
+def test_2_rig_profile_values_are_bounded(kwargs, words, tmp_path):
+    from ripjax.rig import RigProfile, load_rig
+
+    with pytest.raises(InputError, match=None) as e:
+        RigProfile(**kwargs)
+    assert words in str(e.value) and "\n" not in str(e.value)
+    f = tmp_path / "r.toml"  # the file loader goes through the same validator
+    (k, v), = kwargs.items()
+    f.write_text(f"{k} = {v!r}\n".replace("inf", "inf").replace("'", ""))
+    with pytest.raises(InputError) as e2:
+        load_rig(f)
+    assert words in str(e2.value) and "\n" not in str(e2.value)
+
+
+def test_2_the_absurd_profile_is_refused_by_the_cli_before_any_work(here, capsys):
+    (here / "r.toml").write_text("counts_per_rev = 1e40\n")
+    assert run_here(["sweep", "--poles", "C2", "--rig", "r.toml", "--float32", "--points", "5", "--t-final", "0.5",
+                     "--out", "s"]) == 2
+    one_line(capsys, "sweep", "counts_per_rev must be at most 2**40")
+    assert not (here / "s").exists()
+
+
+def test_2_the_rig_loop_turns_non_finite_measurements_into_blew_up(gains):
+    import jax.numpy as jnp
+
+    from ripjax import rig as R
+    from ripjax.closed_loop import BLEW_UP
+
+    loop, _, x0, n, n_sub, _ = R._prepare(gains["C2"], np.array([[0, 0.1, 0, 0.0], [0, 0, 0, 0]]), R.DEFAULT_RIG,
+                                          ripjax.PAPER_PARAMS, 0.1, 1e-3, None)
+    for q in (0.0, math.nan):  # an encoder step that underflowed: every reading NaN
+        for delay in (False, True):
+            rc = (jnp.asarray(R.DEFAULT_RIG.Ts), jnp.asarray(q), jnp.asarray(R.DEFAULT_RIG.a))
+            out = R._rig_batch(loop, rc, x0, None, n_samples=n // n_sub, n_sub=n_sub, delay=delay, batched=False)
+            assert np.all(np.asarray(out[1]) == BLEW_UP)
+
+
+# ---------------------------------------------------------------- 4. the rig profile loader: one line, no traceback
+
+@pytest.mark.parametrize("text, words", [
+    ("counts_per_rev = inf\n", "counts_per_rev must be a whole number >= 1, got inf"),
+    ("counts_per_rev = nan\n", "counts_per_rev must be a whole number >= 1, got nan"),
+    ("counts_per_rev = -inf\n", "counts_per_rev must be a whole number >= 1"),
+    ("counts_per_rev = " + "9" * 5000 + "\n", "r.toml"),
+    ("Ts = " + "1" * 5000 + "\n", "r.toml"),
+    ("".join(f"k{i} = 1\n" for i in range(20000)), "and 19995 more"),
+])
+def test_4_rig_loader_is_one_line(text, words, here, capsys):
+    from ripjax.rig import load_rig
+
+    (here / "r.toml").write_text(text)
+    with pytest.raises(InputError) as e:
+        load_rig(here / "r.toml")
+    assert words in str(e.value) and "\n" not in str(e.value) and len(str(e.value)) < 600
+    assert run_here(["simulate", "--poles", "C2", "--rig", "r.toml", "--t-final", "0.1", "--out", "o"]) == 2
+    assert len(one_line(capsys, "simulate", words)) < 700
+    assert not (here / "o").exists()
+    with pytest.raises(InputError) as e:  # the library's constructor: the same validator
+        ripjax.rig.RigProfile(counts_per_rev=10**5000)
+    assert "counts_per_rev must be at most 2**40" in str(e.value) and len(str(e.value)) < 200
+
+
+# ---------------------------------------------------------------- 3. one pole-set validation: a near-real pole is real
+#                                                                      in the CLI, the library and the designer
+
+NEAR_REAL = "-1+1e-10j,-2,-3,-4"
+
+
+def test_3_a_near_real_pole_is_real_everywhere(lin, here, capsys):
+    from ripjax.design.engine import canonical_order, check_poles, parse_pole_text
+    from ripjax.place import check_pole_set
+    from ripjax.poles import parse_poles
+
+    want = np.array([-1, -2, -3, -4], dtype=complex)
+    lib = parse_poles(NEAR_REAL)
+    assert np.array_equal(lib, want) and np.all(lib.imag == 0)
+    assert np.array_equal(check_pole_set([-1 + 1e-10j, -2, -3, -4]), want)
+    A, B, _, _ = lin
+    np.testing.assert_array_equal(ripjax.place(A, B, [-1 + 1e-10j, -2, -3, -4]), ripjax.place(A, B, want))
+    des = parse_pole_text(NEAR_REAL)  # the designer: HTTP 500 / "argmin of an empty sequence" before
+    assert np.array_equal(np.sort_complex(des), np.sort_complex(want)) and np.all(des.imag == 0)
+    assert np.array_equal(check_poles([-1 - 1e-10j, -2, -3, -4]), canonical_order(want))
+    # pairs off by rounding are made exact conjugates; a real partner-less complex pole is still refused
+    p = check_pole_set([-1 + 3j, -1 - (3 + 1e-12) * 1j, -2, -3])
+    assert p[1] == np.conj(p[0])
+    with pytest.raises(InputError, match="conjugate pairs"):
+        check_pole_set([-1 + 1e-6j, -2, -3, -4])
+    # the CLI: the same set, labelled as real poles
+    assert run_here(["simulate", "--poles", NEAR_REAL, "--t-final", "0.05", "--quiet", "--out", "o"]) == 0
+    rec = json.loads((here / "o" / "run.json").read_text())
+    assert rec["controllers"][0]["poles"] == "-1.0,-2.0,-3.0,-4.0"
+
+
+def _api(path, settings=None):
+    """``GET path`` on the designer's JSON API, served in this process: ``(status, body text)``."""
+    import asyncio
+
+    import tornado.httpclient
+    import tornado.web
+
+    from ripjax.design.api import api_routes
+    from ripjax.design.engine import DesignSettings, Engine, Worker
+
+    engine = Engine(settings or DesignSettings(t_final=0.5, n_sobol=16))
+    worker = Worker()
+
+    class Registry:
+        @staticmethod
+        def count():
+            return 0
+
+    async def get():
+        server = tornado.web.Application(api_routes(engine, worker, Registry())).listen(0, address="127.0.0.1")
+        port = next(iter(server._sockets.values())).getsockname()[1]
+        try:
+            r = await tornado.httpclient.AsyncHTTPClient().fetch(f"http://127.0.0.1:{port}{path}", raise_error=False)
+        finally:
+            server.stop()
+        return r.code, r.body.decode()
+
+    try:
+        return asyncio.run(get())
+    finally:
+        worker.stop()
+
+
+def strict_loads(text):
+    def refuse(name):
+        raise ValueError(f"not strict JSON: {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_3_the_designer_api_takes_the_near_real_set():
+    code, body = _api("/api/response?poles=" + NEAR_REAL.replace("+", "%2B") + "&x0=0,0.1,0,0")
+    assert code == 200, body
+    assert strict_loads(body)["held"] is True
+
+
+# ---------------------------------------------------------------- 10. the designer API answers strict JSON
+
+def test_10_designer_api_is_strict_json(monkeypatch):
+    from ripjax.design.engine import Engine
+
+    real = Engine.response
+
+    def as_in_float32(self, poles, x0):  # the designer runs float32: there this start's peak |u| is inf
+        import dataclasses
+
+        return dataclasses.replace(real(self, poles, x0), peak_u=math.inf)
+
+    monkeypatch.setattr(Engine, "response", as_in_float32)
+    code, body = _api("/api/response?poles=C2&x0=0,0.3,0,1e300")
+    assert code == 200, body
+    r = strict_loads(body)  # a browser's JSON.parse: no Infinity / NaN
+    assert r["peak_abs_u"] is None and "peak_abs_u" in r["non_finite"]
+    from ripjax.design.api import strict_json
+
+    assert strict_loads(strict_json({"a": [1.0, math.nan], "b": {"c": -math.inf}, "d": np.float32(2)})) == {
+        "a": [1.0, None], "b": {"c": None}, "d": 2.0, "non_finite": ["a[1]", "b.c"]}
+
+
+# ---------------------------------------------------------------- 5. float32 on a small plant: linearise and place in
+#                                                                      float64; say what is wrong (not "not controllable")
+
+SMALL = "m = 1e-6\nr = 1e-6\nL = 1e-6\ng = 1e-6\nJe = 1e-6\nBe = 0.004\nKm = 0.1513\nKf = 0.0805\n"
+
+
+def test_5_small_plant_is_linearised_in_float64_and_the_message_is_true(here, capsys):
+    from ripjax.params import load_params
+    from ripjax.place import plant_matrices
+
+    (here / "small.toml").write_text(SMALL)
+    small = load_params(here / "small.toml")
+    A, B = plant_matrices(small)
+    assert A.dtype == np.float64 and np.all(np.isfinite(A)) and np.all(np.isfinite(B))
+    with pytest.raises(ripjax.errors.PlacementError, match="nearly uncontrollable"):
+        ripjax.place(A, B, ripjax.C2)  # placeable in exact arithmetic, but not to 1e-6: said so
+    K = ripjax.place(A, B, ripjax.C2, rtol=1e-5)
+    assert np.all(np.isfinite(K))
+    for extra in ([], ["--float32"]):
+        assert run_here(["simulate", "--poles", "C2", "--params", "small.toml", "--t-final", "0.05", *extra,
+                         "--out", "o"]) == 2
+        line = one_line(capsys, "simulate", "nearly uncontrollable")
+        assert "not controllable" not in line and "SVD" not in line
+    assert not (here / "o").exists()

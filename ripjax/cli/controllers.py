@@ -57,21 +57,15 @@ def pole_sets(texts, args) -> list:
 
 
 def gains(controllers, params) -> dict:
-    """``{label: K}`` placed on the linearisation of ``params`` (jitted: eager jacfwd costs seconds); the
-    placement itself is the library's checked float64 one (an inaccurate placement is a one-line error)."""
-    import jax
+    """``{label: K}`` placed on the linearisation of ``params``, both in float64 whatever the working
+    precision (:func:`ripjax.place.plant_matrices`); the placement is the library's checked one (an
+    uncontrollable plant or an inaccurate placement is a one-line error that says which)."""
     import numpy as np
 
-    from ..linearize import controllability_rank, linearize
-    from ..place import place
+    from ..place import place, plant_matrices
 
-    A, B, _, _ = jax.jit(linearize)(params)
-    rank = controllability_rank(A, B)
-    if rank < 4:
-        raise CLIError(f"the plant is not controllable (rank of [B AB A^2B A^3B] is {rank}, expected 4); "
-                       "check the parameters")
-    A, B = np.asarray(A, dtype=np.float64), np.asarray(B, dtype=np.float64)
     with as_input_error():
+        A, B = plant_matrices(params)
         return {ps.label: np.asarray(place(A, B, ps.poles), dtype=np.float64) for ps in controllers}
 
 

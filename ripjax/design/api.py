@@ -7,6 +7,10 @@
 
 The work runs on the server's compute thread, never on the request thread.  Bad input gives HTTP 400
 with ``{"error": "..."}``.
+
+Every response is strict JSON (RFC 8259, what a browser's ``JSON.parse`` accepts): a value that is not a
+finite number (the peak voltage of a run that blew up, say) is sent as ``null``, and the response then
+names it in ``"non_finite": ["peak_abs_u", ...]`` (absent when every number is finite).
 """
 
 from __future__ import annotations
@@ -29,6 +33,35 @@ def _finite(v):
     return None if v is None or not math.isfinite(v) else float(v)
 
 
+def strict_json(obj) -> str:
+    """``obj`` as strict JSON: non-finite floats become ``null`` and are listed under ``"non_finite"``
+    (dotted paths); ``json.dumps(..., allow_nan=False)`` guarantees no ``NaN``/``Infinity`` slips through."""
+    bad: list[str] = []
+
+    def clean(v, path):
+        if isinstance(v, dict):
+            return {k: clean(x, f"{path}.{k}" if path else str(k)) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [clean(x, f"{path}[{i}]") for i, x in enumerate(v)]
+        if isinstance(v, np.ndarray):
+            return clean(v.tolist(), path)
+        if isinstance(v, bool | np.bool_):
+            return bool(v)
+        if isinstance(v, int | np.integer):
+            return int(v)
+        if isinstance(v, float | np.floating):
+            if not math.isfinite(float(v)):
+                bad.append(path)
+                return None
+            return float(v)
+        return v
+
+    out = clean(obj, "")
+    if bad and isinstance(out, dict):
+        out["non_finite"] = bad[:20] + ([f"... {len(bad) - 20} more"] if len(bad) > 20 else [])
+    return json.dumps(out, allow_nan=False)
+
+
 class _Base(tornado.web.RequestHandler):
     def initialize(self, engine, worker, registry):
         self.engine, self.worker, self.registry = engine, worker, registry
@@ -38,11 +71,11 @@ class _Base(tornado.web.RequestHandler):
         self.set_header("Cache-Control", "no-store")
 
     def write_error(self, status_code, **kwargs):
-        self.finish(json.dumps({"error": self._reason}))
+        self.finish(strict_json({"error": self._reason}))
 
     def reply(self, obj, status=200):
         self.set_status(status)
-        self.finish(json.dumps(obj))
+        self.finish(strict_json(obj))
 
     def arg(self, name, default=None, limit=500):
         v = self.get_query_argument(name, default)

@@ -770,7 +770,9 @@ class DesignPage:
                                                    else resp.settling},
             "query": self._query(),
         }
-        self.export.text = json.dumps(data, indent=1)
+        from .api import strict_json
+
+        self.export.text = json.dumps(json.loads(strict_json(data)), indent=1)  # strict JSON: no NaN/Infinity
         self.url.text = self._query()
 
     # -- user actions ---------------------------------------------------------------------------

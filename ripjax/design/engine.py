@@ -30,7 +30,7 @@ import numpy as np
 import ripjax
 
 from ..errors import InputError
-from ..place import check_conjugate_pairs
+from ..place import check_pole_set
 from . import _compute as cp
 
 PLANES = {
@@ -79,23 +79,26 @@ class DesignSettings:
 
 
 def check_poles(poles) -> np.ndarray:
-    """Four finite poles, closed under conjugation, not absurdly fast; returns a (4,) complex array."""
+    """Four finite poles, closed under conjugation, not absurdly fast; returns a (4,) complex array.
+
+    The set goes through the library's one pole-set validation (:func:`ripjax.place.check_pole_set`, as
+    the CLI's ``--poles`` and ``ripjax.place``), so a near-real pole such as ``-1+1e-10j`` is real here too."""
     try:
         p = np.asarray(poles, dtype=np.complex128).ravel()
-    except (TypeError, ValueError):
-        raise DesignError(f"poles must be numbers, got {poles!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise DesignError("poles must be numbers") from None
     if p.size != 4:
         raise DesignError(f"expected 4 poles, got {p.size}")
     if not np.all(np.isfinite(p)):
         raise DesignError("poles must be finite numbers")
+    try:
+        p = check_pole_set(p, 4)  # the library's one pole-set validation
+    except InputError as exc:
+        raise DesignError(str(exc)) from None
     big = float(np.abs(p).max())
     if big > MAX_POLE_MAGNITUDE:
         raise DesignError(f"a pole of magnitude {big:.4g} is too fast for the 1 ms RK4 step: keep |p| <= "
                           f"{MAX_POLE_MAGNITUDE:g}")
-    try:
-        check_conjugate_pairs(p)  # the library's one conjugate-pair check
-    except InputError as exc:
-        raise DesignError(str(exc)) from None
     return canonical_order(p)
 
 
@@ -259,13 +262,16 @@ class Engine:
     """Everything one server computes; thread-safe (each call is independent, caches are locked)."""
 
     def __init__(self, settings: DesignSettings = DesignSettings()):
-        import jax
+        from ..place import plant_matrices
 
         self.settings = s = settings
-        A, B, _, _ = jax.jit(ripjax.linearize)(s.params)
-        self.A, self.B = A, B
-        self.open_loop = np.linalg.eigvals(np.asarray(A, dtype=np.float64))
-        self._place = jax.jit(ripjax.place)
+
+        try:  # float64 whatever the working precision (a float32 jacfwd of a small plant is NaN)
+            self.A64, self.B64 = plant_matrices(s.params)
+        except InputError as exc:
+            raise DesignError(str(exc)) from None
+        self.A, self.B = self.A64, self.B64
+        self.open_loop = np.linalg.eigvals(self.A64)
         self.sobol = cp.sobol_states(s.n_sobol, s.region, seed=0)
         self.reach_d2, X2 = cp.reach_line(1, s.region.upper[1], s.reach_resolution)
         self.reach_d1, X1 = cp.reach_line(0, s.region.upper[0], s.reach_resolution)
@@ -277,7 +283,10 @@ class Engine:
     # -- gains ---------------------------------------------------------------------------------
     def gain(self, poles) -> np.ndarray:
         p = check_poles(poles)
-        K = np.asarray(self._place(self.A, self.B, p), dtype=np.float64)
+        try:  # concrete: NumPy float64 and checked, whatever the working precision (ripjax.place)
+            K = np.asarray(ripjax.place(self.A64, self.B64, p), dtype=np.float64)
+        except InputError as exc:
+            raise DesignError(str(exc).splitlines()[0]) from None
         if not np.all(np.isfinite(K)):
             raise DesignError("pole placement gave a non-finite gain for these poles")
         return K
