@@ -64,3 +64,33 @@ def test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_
                      "--t-final", "2.5", "--out", "w", "--quiet"]) == 0
     table = rows(here / "w" / "sweep.csv")
     assert table[0]["C1_fell_at_s"] == "" and abs(float(table[1]["C1_fell_at_s"]) - r["event_time_s"]) < 1e-5
+
+
+def test_long_waits_say_what_they_do_on_stderr_only_when_asked_or_on_a_terminal(here, capsys):
+    from conftest import run_here
+
+    argv = ["measure", "--poles", "C2", "--n-validation", "64", "--reach-resolution", "0.05", "--t-final", "0.5",
+            "--float32"]
+    assert run_here([*argv, "--out", "a"]) == 0  # stderr is not a terminal here: no feedback
+    assert "measure: C2" not in capsys.readouterr().err
+    assert run_here([*argv, "--out", "b", "--progress"]) == 0
+    err = capsys.readouterr().err
+    assert "measure: C2 (1 of 1): held and caught on 64 states, reaches, settling (compiles first) ..." in err
+    assert "measure: C2 (1 of 1): held and caught on 64 states, reaches, settling (compiles first): done (" in err
+
+
+def test_steps_show_each_step_with_its_clock(capsys):
+    import argparse
+
+    from ripjax.cli.feedback import Steps
+
+    args = argparse.Namespace(quiet=False, progress=True)
+    with Steps(args, "report") as steps:
+        steps.next("tables")
+        steps.next("measures of 8 pole sets")
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "report [1] tables ..." and err[1].startswith("report [1] tables: done (")
+    assert err[2] == "report [2] measures of 8 pole sets ..." and err[3].startswith("report [2] measures")
+    with Steps(argparse.Namespace(quiet=True, progress=True), "report") as steps:
+        steps.next("tables")
+    assert capsys.readouterr().err == ""

@@ -80,11 +80,15 @@ def run(args) -> int:
     K = gains(controllers, params)
     if rig is not None:
         return _run_rig(args, params, controllers, K, rig)
+    from .feedback import stage
+
     results = {}
-    for c in controllers:
-        results[c.label] = {"poles": format_poles(c.poles), **measures(
-            K[c.label], u_max=args.u_max, params=params, n_validation=args.n_validation, t_final=args.t_final,
-            dt=args.dt, reach_resolution=args.reach_resolution, arm_limit=args.arm_limit)}
+    for i, c in enumerate(controllers):
+        with stage(args, f"measure: {c.label} ({i + 1} of {len(controllers)}): held and caught on "
+                         f"{args.n_validation} states, reaches, settling{' (compiles first)' if i == 0 else ''}"):
+            results[c.label] = {"poles": format_poles(c.poles), **measures(
+                K[c.label], u_max=args.u_max, params=params, n_validation=args.n_validation, t_final=args.t_final,
+                dt=args.dt, reach_resolution=args.reach_resolution, arm_limit=args.arm_limit)}
     settings = {"u_max": args.u_max, "t_final": args.t_final, "dt": args.dt, "n_validation": args.n_validation,
                 "arm_limit": args.arm_limit, "reach_resolution": args.reach_resolution}
     import json
@@ -121,10 +125,14 @@ def _run_rig(args, params, controllers, K, rig) -> int:
     from ..poles import format_poles
     from ..rig import rig_measures
 
+    from .feedback import stage
+
     results = {}
-    for c in controllers:
-        m = rig_measures(K[c.label], rig, M=args.plants, seed=args.plant_seed, n_states=args.n_validation,
-                         t_final=args.t_final, dt=args.dt, params=params)
+    for i, c in enumerate(controllers):
+        with stage(args, f"measure --rig: {c.label} ({i + 1} of {len(controllers)}): {args.plants} plants x "
+                         f"{args.n_validation} states{' (compiles first)' if i == 0 else ''}"):
+            m = rig_measures(K[c.label], rig, M=args.plants, seed=args.plant_seed, n_states=args.n_validation,
+                             t_final=args.t_final, dt=args.dt, params=params)
         results[c.label] = json_safe({"poles": format_poles(c.poles), **m, "rig": rig_record(rig)})
     settings = {"loop": "rig", "rig": rig_record(rig), "u_max": rig_u_max(rig), "t_final": args.t_final,
                 "dt": args.dt, "n_validation": args.n_validation, "plants": args.plants, "plant_seed": args.plant_seed}

@@ -34,6 +34,7 @@ from .options import (
     rig_record,
     rig_u_max,
 )
+from .feedback import enabled, stage
 from .output import FileLock, WriteError, check_out_parent, make_parents, remove_empty
 
 __all__ = ["NAME", "HELP", "EPILOG", "add_arguments", "run", "parse_init", "parse_u_max", "format_result_poles"]
@@ -303,7 +304,7 @@ def _locked_run(args, settings, out: Path, ckpt: Path) -> dict:
             if ckpt.exists():
                 raise CLIError(f"an unfinished run's checkpoint exists at {ckpt}; pass --resume to continue it "
                                "or --force to start over")
-        if not args.quiet:
+        if enabled(args):
             cap = f", capped at {args.budget:g} s" if args.budget is not None else ""
             print(f"optimize: {settings.steps} steps{cap} from {settings.init}, objective {settings.objective}. "
                   f"Progress bar: surrogate = the smooth training objective; best train {settings.objective} = the "
@@ -313,7 +314,7 @@ def _locked_run(args, settings, out: Path, ckpt: Path) -> dict:
                   "compiles (several seconds)", file=sys.stderr)
         try:
             return run_search(settings, out, resume=args.resume, checkpoint_every=args.checkpoint_every,
-                              progress=not args.quiet, budget_s=args.budget)
+                              progress=enabled(args), budget_s=args.budget)
         except OSError as exc:
             if exc.filename is not None:
                 raise
@@ -331,14 +332,14 @@ def _locked_baseline(args, settings, out: Path) -> dict:
     with FileLock(Path(f"{out}.lock"), out):
         if out.exists() and not args.force:
             raise CLIError(f"{out} already exists; pass --force to overwrite it")
-        if not args.quiet:
+        if enabled(args):
             cap = f", capped at {args.budget:g} s" if args.budget is not None else ""
             print(f"optimize: {args.method}, at most {args.evaluations} evaluations{cap}, from {settings.init}, "
                   f"objective {settings.objective}; each line: the best training {settings.objective} so far "
                   f"(the result is chosen by it) and that set's validation {settings.objective}", file=sys.stderr)
         try:
             result = run_baseline(args.method, settings, args.budget, evaluations=args.evaluations,
-                                  popsize=POPSIZE, progress=not args.quiet)
+                                  popsize=POPSIZE, progress=enabled(args))
         except KeyboardInterrupt:
             raise CLIInterrupt(f"interrupted; nothing was written to {out}") from None
         result = json_safe({**result, "settings": settings.to_dict(), "complete": True,
@@ -427,12 +428,12 @@ def _rig_search(args, rig, theta0, init, n_train, n_validation, out: Path) -> di
     X = _default_states(n_train, seed=1)
     nominal = load_params(args)  # the plant K is designed on; the training plants are drawn around it
     plants = sample_plants(args.plants, rig.tolerance_map(), seed=args.plant_seed, nominal=nominal)
-    if not args.quiet:
+    if enabled(args):
         budget = f"{args.steps} steps" if args.method == "gradient" else f"at most {args.evaluations} evaluations"
         cap = f", capped at {args.budget:g} s" if args.budget is not None else ""
         print(f"optimize --rig: {args.method}, {budget}{cap}, from {init.label} on {args.plants} plants "
-              f"(seed {args.plant_seed}) x {len(X)} states", file=sys.stderr)
-    common = dict(t_final=args.t_final, dt=args.dt, progress=not args.quiet, nominal=nominal)
+              f"(seed {args.plant_seed}) x {len(X)} states; scoring the start first (it compiles)", file=sys.stderr)
+    common = dict(t_final=args.t_final, dt=args.dt, progress=enabled(args), nominal=nominal)
     try:
         if args.method == "gradient":
             found = run_robust_gradient(theta0, X, plants, args.budget, rig, steps=args.steps, lr=args.lr,
@@ -445,8 +446,10 @@ def _rig_search(args, rig, theta0, init, n_train, n_validation, out: Path) -> di
     theta = np.asarray(found["theta"], float)
     poles = theta_to_poles(theta)
     K = np.asarray(found["K"], float)
-    m = rig_measures(K, rig, M=args.validation_plants, seed=VALIDATION_PLANT_SEED, n_states=n_validation,
-                     t_final=args.t_final, dt=args.dt, params=nominal)
+    with stage(args, f"optimize --rig: held-out measures of the result on {args.validation_plants} plants x "
+                     f"{n_validation} states (compiles first)"):
+        m = rig_measures(K, rig, M=args.validation_plants, seed=VALIDATION_PLANT_SEED, n_states=n_validation,
+                         t_final=args.t_final, dt=args.dt, params=nominal)
     search = {k: v for k, v in found.items() if k not in ("theta", "K")}
     result = json_safe({
         "poles": [[float(z.real), float(z.imag)] for z in poles],

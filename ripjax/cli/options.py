@@ -199,6 +199,8 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--float32", action="store_true", help="run in float32 (default: float64)")
     p.add_argument("--quiet", action="store_true",
                    help="no progress bar or summary (warnings and errors are still printed)")
+    p.add_argument("--progress", action="store_true",
+                   help="show progress on stderr even when it is not a terminal (a log file, a pipe)")
 
 
 def add_out(p: argparse.ArgumentParser, what: str = "results") -> None:

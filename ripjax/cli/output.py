@@ -522,7 +522,10 @@ def write_csv(path: Path, header, rows) -> None:
 
 
 def progress_bar(args, total=None, desc="", unit="run", leave=False):
-    """A tqdm bar on stderr (none with --quiet)."""
+    """A tqdm bar on stderr: when stderr is a terminal or with --progress, never with --quiet
+    (:func:`ripjax.cli.feedback.enabled`)."""
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit=unit, disable=args.quiet, leave=leave, dynamic_ncols=True)
+    from .feedback import enabled
+
+    return tqdm(total=total, desc=desc, unit=unit, disable=not enabled(args), leave=leave, dynamic_ncols=True)

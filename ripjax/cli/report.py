@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from .options import CLIError, add_common, add_out, add_params, as_input_error, load_params
-from .output import OutputFolder, check_out_folder, command_line, png_metadata, progress_bar, record, stamp_png
+from .output import OutputFolder, check_out_folder, command_line, png_metadata, record, stamp_png
 
 NAME = "report"
 HELP = "one self-contained HTML report of the reproduction and the optimised poles"
@@ -66,14 +66,11 @@ def run(args) -> int:
                            "give another --out")
 
     with OutputFolder(args.out, args.force) as out:
-        with progress_bar(args, desc="report", unit="step") as bar, out.library_writes() as where:
+        from .feedback import Steps
 
-            def progress(msg):
-                bar.update(1)
-                bar.set_postfix_str(msg)
-
+        with Steps(args, "report") as steps, out.library_writes() as where:
             build_report(where, reproduction_dir=args.from_dir, optimized_path=optimized, params=params, gif=args.gif,
-                         progress=progress, command=command_line(args))
+                         progress=steps.next, command=command_line(args))
         page = out.path("report.html")
         html = page.read_text()
         if str(where) in html:  # the page names the folder it was built in: name the final one

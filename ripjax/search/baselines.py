@@ -63,6 +63,9 @@ def run_baseline(method: str, settings: SearchSettings, budget_s: float | None =
         return hard_objective(gain_from_theta(jnp.asarray(theta, dtype), s.params, s.box, lin), data, s)
 
     # the same start as the gradient search (for "random" its best-of-draws is computed again here)
+    if progress:
+        print(f"{method}: scoring the start on {s.n_train} training and {s.n_validation} validation states "
+              "(compiles first)", file=sys.stderr, flush=True)
     t_start = time.perf_counter()
     theta0 = initial_theta(s.init, s.seed, s.box, score=lambda t: score(t, X))
     best_theta, best = theta0, score(theta0, X)
@@ -125,6 +128,9 @@ def run_baseline(method: str, settings: SearchSettings, budget_s: float | None =
         "history": history,
     }
     if final_measures:
+        if progress:
+            print(f"{method}: measuring the result on {s.n_validation} validation states, reaches and settling",
+                  file=sys.stderr, flush=True)
         result["measures"] = measures(K, u_max=s.u_max, params=s.params, n_validation=s.n_validation,
                                       region=s.region, t_final=s.t_final, dt=s.dt, settle=s.settle,
                                       arm_limit=s.arm_limit)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -313,6 +314,9 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
         def score(t):
             return hard_objective(gain_from_theta(jnp.asarray(t, dtype), s.params, s.box, lin), X, s)
 
+        if progress:
+            print(f"optimize: scoring the start on {s.n_train} training and {s.n_validation} validation states "
+                  "(compiles first)", file=sys.stderr, flush=True)
         t_start = time.perf_counter()  # the start (and, for "random", its draws) counts in the wall-clock
         theta = jnp.asarray(initial_theta(s.init, s.seed, s.box, score=score), dtype)
         opt_state = opt.init(theta)
@@ -338,6 +342,7 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
         from tqdm import tqdm
 
         bar = tqdm(total=s.steps, initial=step, desc="optimize", unit="step", dynamic_ncols=True)
+        bar.set_postfix_str("compiling the gradient (the first step takes longest)")
     done_here, capped_wall, stopped_by = 0, 0.0, None
     try:
         while step < s.steps and (stop_after is None or done_here < stop_after):
@@ -416,6 +421,9 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
         "history": history,
     }
     if final_measures:
+        if progress:
+            print(f"optimize: measuring the result on {s.n_validation} validation states, reaches and settling",
+                  file=sys.stderr, flush=True)
         result["measures"] = measures(K, u_max=s.u_max, params=s.params, n_validation=s.n_validation,
                                       region=s.region, t_final=s.t_final, dt=s.dt, settle=s.settle,
                                       arm_limit=s.arm_limit)

@@ -152,7 +152,8 @@ def region_categories(v, ny: int, nx: int) -> np.ndarray:
 
 
 def controller_measures(pole_sets: dict, params: Params, *, limits=LIMITS, resolution: float = 1e-3,
-                        t_final: float = 5.0, dt: float = 1e-3, n_box: int = 1024, region_points=(49, 33)) -> dict:
+                        t_final: float = 5.0, dt: float = 1e-3, n_box: int = 1024, region_points=(49, 33),
+                        step=None) -> dict:
     """Measures of each pole set of ``pole_sets`` (``{name: poles}``) on ``params`` under each limit.
 
     Returns ``{name: {"K": [...], "by_limit": {"none" | "10": measures}}}``; per limit (one
@@ -191,10 +192,14 @@ def controller_measures(pole_sets: dict, params: Params, *, limits=LIMITS, resol
         return a[cuts[key]:cuts[key] + blocks[key].shape[0]]
 
     out = {}
-    for name, poles in pole_sets.items():
+    for k, (name, poles) in enumerate(pole_sets.items()):
         K = np.asarray(place(A, B, np.asarray(poles, dtype=np.complex128)), dtype=np.float64)
         by_limit = {}
         for u_max in limits:
+            if step is not None:
+                limit = "no limit" if u_max is None else f"|u| <= {u_max:g} V"
+                step(f"measures of {name} ({k + 1} of {len(pole_sets)} pole sets, {limit}): {x0.shape[0]} starts"
+                     + (" (compiles first)" if k == 0 else ""))
             v = verdicts(K, x0, u_max=u_max, **kw)
             held, caught = np.asarray(v.held), np.asarray(v.caught)
             tr = simulate(K, [0.0, 0.3, 0.0, 0.0], u_max=u_max, **kw)
@@ -345,9 +350,8 @@ def _optimized_section(opt_path, explicit: bool, params: Params, *, resolution: 
     entries = _load_optimized(opt_path)
     sets = {"C1": {"poles": C1, "u_max": None}, "C2": {"poles": C2, "u_max": None}}
     sets.update(entries)
-    step(f"measures of {len(sets)} pole sets, without and with a 10 V limit")
     measures = controller_measures({n: e["poles"] for n, e in sets.items()}, params, resolution=resolution,
-                                   n_box=n_box, region_points=region_points, t_final=t_final, dt=dt)
+                                   n_box=n_box, region_points=region_points, t_final=t_final, dt=dt, step=step)
     recorded = [f"<li><b>{html.escape(n)}</b>: {html.escape(_recorded(e))}</li>" for n, e in entries.items()
                 if _recorded(e)]
     step("region maps and MP figures")
