@@ -93,6 +93,12 @@ def states(name: str, x, dtype):
     x = real_array(name, x)
     check_last_axis(name, tuple(x.shape))
     check_finite(name, x)
+    if not is_traced(x) and np.issubdtype(np.dtype(dtype), np.floating):
+        big = float(np.finfo(np.dtype(dtype)).max)
+        worst = float(np.max(np.abs(np.asarray(x, np.float64)))) if np.size(x) else 0.0
+        if worst > big:  # would become inf in the working precision
+            raise InputError(f"{name} must be within {np.dtype(dtype).name}'s range (|x| <= {big:.3g}), got a value of "
+                             f"magnitude {worst:.3g}")
     return jnp.asarray(x, dtype)
 
 

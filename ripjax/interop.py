@@ -143,7 +143,16 @@ def lqr(Q, R, params: Params = PAPER_PARAMS):
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError(f"control.lqr has no stabilising solution for these weights ({first}); "
                          "make Q positive on the states that matter (e.g. diag(10,10,1,1))") from None
-    return np.asarray(K, dtype=np.float64).reshape(4), np.asarray(E, dtype=np.complex128).reshape(4)
+    K = np.asarray(K, dtype=np.float64).reshape(4)
+    E = np.asarray(E, dtype=np.complex128).reshape(4)
+    # what the gain really does (control.lqr's own E is not checked against it): refuse a non-stabilising one
+    achieved = np.linalg.eigvals(A - B.reshape(4, 1) @ K.reshape(1, 4)) if np.all(np.isfinite(K)) else E
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(achieved)) and np.all(achieved.real < 0)):
+        worst = max(achieved, key=lambda z: z.real) if np.all(np.isfinite(achieved)) else complex("nan")
+        raise InputError(f"control.lqr has no stabilising solution for these weights (its gain leaves a closed-loop "
+                         f"pole at {worst.real:.3g}{worst.imag:+.3g}j); make Q positive on the states that matter "
+                         "and R moderate (e.g. Q=diag(10,10,1,1), R=1)")
+    return K, E
 
 
 def closed_loop_statespace(poles_or_K, params: Params = PAPER_PARAMS, *, kind: str = "auto", reference: str = "x1"):

@@ -287,3 +287,30 @@ def test_5_small_plant_is_linearised_in_float64_and_the_message_is_true(here, ca
         line = one_line(capsys, "simulate", "nearly uncontrollable")
         assert "not controllable" not in line and "SVD" not in line
     assert not (here / "o").exists()
+
+
+# ---------------------------------------------------------------- 6. a start beyond float32's range: one line first
+
+def test_6_x0_beyond_float32_is_one_line_before_any_work(here, capsys):
+    for cmd in (["simulate"], ["animate"]):
+        assert run_here([*cmd, "--poles", "C2", "--float32", "--x0", "1e39,0,0,0", "--t-final", "0.05",
+                         "--out", "o"]) == 2
+        one_line(capsys, cmd[0], "beyond float32's range")
+    assert not (here / "o").exists()
+    with pytest.raises(InputError, match="float32's range"):  # the library says so too
+        ripjax._checks.states("x0", [1e39, 0, 0, 0], np.float32)
+
+
+# ---------------------------------------------------------------- 8. a non-stabilising LQR gain is refused
+
+def test_8_a_non_stabilising_lqr_gain_is_refused(here, capsys):
+    spec = "lqr:Q=diag(0,0,0,0),R=1e-300"
+    with pytest.raises(InputError, match="no stabilising solution"):
+        ripjax.lqr(np.zeros((4, 4)), 1e-300)
+    with pytest.raises(InputError, match="no stabilising solution"):
+        ripjax.parse_poles(spec)
+    assert run_here(["simulate", "--poles", spec, "--t-final", "0.05", "--out", "o"]) == 2
+    one_line(capsys, "simulate", "no stabilising solution")
+    assert not (here / "o").exists()
+    K, poles = ripjax.lqr(np.zeros((4, 4)), 1.0)  # Q = 0 with a sane R: the stable mirror image, accepted
+    assert np.all(poles.real < 0)

@@ -63,7 +63,7 @@ def run(args) -> int:
     if len(starts) > 1:
         raise CLIError(f"animate draws one start, got {len(starts)} --x0 values; make one animation per start "
                        "(or use 'ripjax simulate' for several)")
-    x0 = parse_state(starts[0])
+    x0 = parse_state(starts[0], args.float32)
     check_steps(args)
     if args.t_final * args.fps > MAX_FRAMES:
         raise CLIError(f"--t-final {args.t_final:g} s at --fps {args.fps:g} is over {MAX_FRAMES} frames; "

@@ -14,7 +14,7 @@ import math
 import re
 from contextlib import contextmanager
 
-from ..errors import InputError
+from ..errors import InputError, quoted
 
 __all__ = [
     "CLIError",
@@ -155,8 +155,13 @@ def integer(minimum: int, maximum: int | None = None):
     return parse
 
 
-def parse_state(text: str) -> list:
-    """``"0,0.5,0,0"`` -> a list of 4 finite floats (brackets and spaces allowed)."""
+FLOAT32_MAX = 3.4028234663852886e38
+"""The largest float32 number: a start beyond it is refused under --float32 before any work."""
+
+
+def parse_state(text: str, float32: bool = False) -> list:
+    """``"0,0.5,0,0"`` -> a list of 4 finite floats (brackets and spaces allowed); with ``float32`` each
+    must also be finite in float32 (``|x| <= 3.4e38``)."""
     s = str(text).strip()
     if len(s) >= 2 and (s[0], s[-1]) in (("[", "]"), ("(", ")")):
         s = s[1:-1]
@@ -167,7 +172,10 @@ def parse_state(text: str) -> list:
         values = None
     if values is None or len(values) != 4 or not all(math.isfinite(v) for v in values):
         raise CLIError(f"--x0 needs 4 comma-separated finite numbers x1,x2,x3,x4 (rad, rad, rad/s, rad/s), "
-                       f"got {text!r}")
+                       f"got {quoted(str(text))}")
+    if float32 and any(abs(v) > FLOAT32_MAX for v in values):
+        raise CLIError(f"--x0 {quoted(str(text))} is beyond float32's range (|x| <= {FLOAT32_MAX:.3g}) under "
+                       "--float32; drop --float32 or give a smaller start")
     return values
 
 
