@@ -36,10 +36,14 @@ def test_optimize_with_an_evaluation_budget_is_the_same_on_two_runs(here, capsys
                      "--out", "sim", "--quiet"]) == 0
 
 
-def test_gradient_steps_are_deterministic_and_the_cap_does_not_count_compilation(tmp_path):
+def test_gradient_steps_are_deterministic_and_the_cap_does_not_count_compilation(tmp_path, capsys):
     s = SearchSettings(n_train=16, n_validation=32, eval_every=1, t_final=0.5, steps=3, lr=0.1)
     # a tiny cap: the first step (it compiles) is not counted, so the run gets exactly two steps
-    r3 = run_search(s, tmp_path / "c.json", progress=False, final_measures=False, budget_s=1e-9)
+    r3 = run_search(s, tmp_path / "c.json", progress=True, final_measures=False, budget_s=1e-9)
+    err = capsys.readouterr().err
+    # the bar names what the result keeps: the best training score and its step (item 7)
+    assert "scoring the start on 16 training and 32 validation states" in err
+    assert f"best train caught={r3['train_hard']:.3f} (step {r3['best_step']})" in err
     assert r3["stopped_by"] == "budget_s" and r3["steps"] == 2 and r3["steps_requested"] == 3
     assert r3["complete"] is True and "improved" in r3 and r3["chosen_by"].startswith("training caught")
     # its two steps are those of the uncapped run (whose schedule is the same: it anneals over 3 steps)

@@ -94,3 +94,10 @@ def test_steps_show_each_step_with_its_clock(capsys):
     with Steps(argparse.Namespace(quiet=True, progress=True), "report") as steps:
         steps.next("tables")
     assert capsys.readouterr().err == ""
+
+
+def test_the_summary_names_the_chosen_step_and_its_score():
+    from ripjax.cli.optimize import _chosen_text
+
+    text = _chosen_text({"best_step": 40, "steps": 120, "train_hard": 0.6512, "start_train_hard": 0.5}, "caught")
+    assert text.startswith("step 40 of 120, by training caught 0.651 (start 0.500)")
