@@ -5,6 +5,8 @@ where the process itself is the subject (the signal test, marked slow).
 """
 
 import json
+import signal
+import time
 import math
 import os
 
@@ -314,3 +316,35 @@ def test_8_a_non_stabilising_lqr_gain_is_refused(here, capsys):
     assert not (here / "o").exists()
     K, poles = ripjax.lqr(np.zeros((4, 4)), 1.0)  # Q = 0 with a sane R: the stable mirror image, accepted
     assert np.all(poles.real < 0)
+
+
+# ---------------------------------------------------------------- 9. SIGTERM during optimize exits 143, as elsewhere
+
+@pytest.mark.parametrize("where, argv", [
+    ("ripjax.search.gradient.run_search", []),
+    ("ripjax.search.baselines.run_baseline", ["--method", "cmaes"]),
+    ("ripjax.search.robust.run_robust_gradient", ["--rig", "default", "--method", "gradient"]),
+    ("ripjax.search.robust.run_robust_cmaes", ["--rig", "default", "--method", "cmaes"]),
+], ids=["ideal", "ideal-cmaes", "rig-gradient", "rig-cmaes"])
+def test_9_sigterm_during_optimize_exits_143(where, argv, here, capsys, monkeypatch):
+    """A real SIGTERM, delivered while the search runs (the search itself replaced by a wait for it)."""
+    import importlib
+
+    module, name = where.rsplit(".", 1)
+
+    def searching(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(30)
+        raise AssertionError("SIGTERM was not delivered")
+
+    monkeypatch.setattr(importlib.import_module(module), name, searching)
+    if "--rig" in argv:  # stop before the (slow) preparation of the rig search's plants and states
+        import ripjax.search.robust as robust
+
+        monkeypatch.setattr(robust, "run_robust_gradient" if "gradient" in argv else "run_robust_cmaes", searching)
+    before = signal.getsignal(signal.SIGTERM)
+    rc = run_here(["optimize", *argv, "--out", "o.json", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 143, err
+    assert err.strip().splitlines()[-1].startswith("ripjax optimize: ")
+    assert not (here / "o.json").exists() and signal.getsignal(signal.SIGTERM) is before

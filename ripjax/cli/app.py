@@ -153,8 +153,15 @@ def _interrupt_handler(make_exception):
         if _would_be_lost(frame):
             threading.Timer(0.05, os.kill, (os.getpid(), signum)).start()
             return
+        _received.append(signum)
         raise make_exception()
     return handler
+
+
+_received: list = []
+"""The signals the handlers turned into exceptions during this command: the exit code follows the first
+one (143 for SIGTERM) even where a command catches the exception and raises its own (``optimize`` says
+what its checkpoint kept)."""
 
 
 def _terminated():
@@ -170,6 +177,7 @@ _on_sigint = _interrupt_handler(KeyboardInterrupt)
 def _run(args) -> int:
     prog = f"ripjax {args.command}"
     previous = {}
+    _received.clear()
     for signum, handler in ((signal.SIGTERM, _on_sigterm), (signal.SIGINT, _on_sigint)):
         if signum == signal.SIGINT and signal.getsignal(signum) is not signal.default_int_handler:
             continue  # an ignored Ctrl-C (a background job) stays ignored
@@ -190,7 +198,9 @@ def _run(args) -> int:
     except KeyboardInterrupt as exc:
         print(f"{prog}: {first_line(exc) if str(exc) else 'interrupted; nothing of this run was kept'}",
               file=sys.stderr)
-        return getattr(exc, "exit_code", 130)
+        if hasattr(exc, "exit_code"):
+            return exc.exit_code
+        return 143 if _received and _received[0] == signal.SIGTERM else 130
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
