@@ -348,3 +348,56 @@ def test_9_sigterm_during_optimize_exits_143(where, argv, here, capsys, monkeypa
     assert rc == 143, err
     assert err.strip().splitlines()[-1].startswith("ripjax optimize: ")
     assert not (here / "o.json").exists() and signal.getsignal(signal.SIGTERM) is before
+
+
+# ---------------------------------------------------------------- 11. the checkpoint reader: bounded, every field ranged
+
+def _valid_checkpoint(n_steps=4):
+    from ripjax.search.checkpoint import seal
+
+    return seal({"step": 1, "wall_s": 1.0,
+                 "history": [{"step": i, "wall_s": float(i), "train_hard": 0.5, "validation": None, "surrogate": 0.4}
+                             for i in range(2)],
+                 "best": {"step": 1, "train_hard": 0.5, "theta": [0.0, 0.1, 0.2, 0.3]},
+                 "settings": {}, "state": {"theta": [0.0, 0.1, 0.2, 0.3],
+                                           "opt_leaves": [1, [0.1, 0.0, 0.0, 0.0], [0.01, 0.0, 0.0, 0.0]]}})
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda d: d["state"].update(opt_leaves=[1e300, [0.0] * 4, [0.0] * 4]), "opt_leaves[0]"),
+    (lambda d: d["state"].update(opt_leaves=[10**400, [0.0] * 4, [0.0] * 4]), "an integer of over 30 digits"),
+    (lambda d: d["state"].update(opt_leaves=[1, [1e300] * 4, [0.0] * 4]), "opt_leaves[1]"),
+    (lambda d: d["state"].update(opt_leaves=[99, [0.0] * 4, [0.0] * 4]), "step count) must be a whole number"),
+    (lambda d: d["state"].update(opt_leaves=1e300), "opt_leaves (a list)"),
+    (lambda d: d["state"].update(theta=[1e300, 0.0, 0.0, 0.0]), "state must hold theta"),
+    (lambda d: d["best"].update(theta=[0.0, 0.0, 0.0, 1e39]), "best.theta"),
+    (lambda d: d.update(wall_s=1e300), "wall_s must be a number of seconds"),
+])
+def test_11_every_checkpoint_field_is_ranged(change, words):
+    from ripjax.search.checkpoint import seal, validate_checkpoint
+
+    validate_checkpoint(_valid_checkpoint(), "c.ckpt.json", n_steps=4)  # the template itself passes
+    bad = json.loads(json.dumps(_valid_checkpoint()))
+    change(bad)
+    with pytest.raises(InputError) as e:
+        validate_checkpoint(seal({k: v for k, v in bad.items() if k != "checksum"}), "c.ckpt.json", n_steps=4)
+    assert words in str(e.value) and "\n" not in str(e.value) and len(str(e.value)) < 400
+
+
+def test_11_a_checkpoint_is_read_with_a_bound(here, capsys, monkeypatch):
+    import ripjax.search.checkpoint as ck
+
+    (here / "o.ckpt.json").symlink_to("/dev/zero")  # read without limit before: memory ran out
+    with pytest.raises(InputError, match="not a regular file"):
+        ck.read_checkpoint(here / "o.ckpt.json")
+    assert run_here(["optimize", "--resume", "--out", "o.json", "--quiet"]) == 2
+    one_line(capsys, "optimize", "not a regular file")
+    big = here / "big.ckpt.json"
+    big.write_text("[" + "0," * 600 + "0]")
+    with monkeypatch.context() as m:
+        m.setattr(ck, "MAX_CHECKPOINT_BYTES", 1000)
+        with pytest.raises(InputError, match="larger than"):
+            ck.read_checkpoint(big)
+    (here / "deep.ckpt.json").write_text('{"settings": ' + "[" * 100000 + "]" * 100000 + "}")
+    with pytest.raises(InputError, match="corrupt"):
+        ck.read_checkpoint(here / "deep.ckpt.json")

@@ -19,7 +19,15 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["write_json_atomic", "read_checkpoint", "seal", "validate_checkpoint", "checksum"]
+__all__ = ["write_json_atomic", "read_checkpoint", "seal", "validate_checkpoint", "checksum", "MAX_CHECKPOINT_BYTES",
+           "MAX_LEAF"]
+
+MAX_CHECKPOINT_BYTES = 256 * 2**20
+"""The most a checkpoint read may be (256 MiB; a search's checkpoint holds ~200 bytes per step)."""
+
+MAX_LEAF = 1e30
+"""The largest magnitude a number of the search state may have (theta, the optimiser's moments): well inside
+float32, so a resumed run never turns one into inf."""
 
 
 def write_json_atomic(path, data: dict) -> None:
@@ -44,13 +52,26 @@ def write_json_atomic(path, data: dict) -> None:
 def read_checkpoint(path, required=("settings", "state")) -> dict:
     """Load a checkpoint, with a one-line InputError if it is missing keys, truncated or not JSON."""
     path = Path(path)
+    if os.path.lexists(path) and not path.is_file():
+        raise InputError(f"checkpoint {path} is not a regular file (a device, a folder or a broken link); delete it or "
+                         "start without --resume")
     try:
-        data = json.loads(path.read_text())
+        with open(path, "rb") as fh:  # bounded: never read without limit (a link to /dev/zero, a huge file)
+            raw = fh.read(MAX_CHECKPOINT_BYTES + 1)
     except FileNotFoundError:
         raise InputError(f"no checkpoint to resume at {path}") from None
+    except OSError as exc:
+        raise InputError(f"cannot read checkpoint {path}: {exc.strerror or exc}") from None
+    if len(raw) > MAX_CHECKPOINT_BYTES:
+        raise InputError(f"checkpoint {path} is larger than {MAX_CHECKPOINT_BYTES // 2**20} MiB, more than any "
+                         "search writes; delete it or start without --resume")
+    try:
+        data = json.loads(raw.decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         why = exc.msg if isinstance(exc, json.JSONDecodeError) else str(exc)
-        raise InputError(f"checkpoint {path} is corrupt or truncated ({why})") from None
+        raise InputError(f"checkpoint {path} is corrupt or truncated ({why[:200]})") from None
+    except (ValueError, RecursionError) as exc:  # an integer of more than 4300 digits, nesting too deep
+        raise InputError(f"checkpoint {path} is corrupt ({str(exc).splitlines()[0][:200]})") from None
     if not isinstance(data, dict) or any(k not in data for k in required):
         raise InputError(f"checkpoint {path} is corrupt: expected keys {list(required)}")
     return data
@@ -75,12 +96,24 @@ def _is_num(v) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
+def _bounded(v) -> bool:
+    return _is_num(v) and abs(v) <= MAX_LEAF
+
+
 def _fraction_or_none(v) -> bool:
     return v is None or (_is_num(v) and 0.0 <= v <= 1.0)
 
 
 def _theta(v) -> bool:
-    return isinstance(v, list) and len(v) == 4 and all(_is_num(t) for t in v)
+    return isinstance(v, list) and len(v) == 4 and all(_bounded(t) for t in v)
+
+
+def _show(v) -> str:
+    from ..errors import quoted
+
+    if _is_int(v) and abs(v) >= 10**30:
+        return "an integer of over 30 digits"
+    return quoted(v, 60)
 
 
 def validate_checkpoint(data: dict, path, *, n_steps: int) -> None:
@@ -89,7 +122,9 @@ def validate_checkpoint(data: dict, path, *, n_steps: int) -> None:
     Checked: the checksum; ``step`` a whole number in ``[0, n_steps]``; ``wall_s`` finite and >= 0;
     ``history`` a list of ``step + 1`` records numbered 0..step with non-decreasing finite ``wall_s`` and
     fractions in [0, 1] (or null); ``best`` with ``step`` in ``[0, step]``, ``train_hard`` in [0, 1] and a
-    finite 4-vector ``theta``; ``state.theta`` a finite 4-vector and ``state.opt_leaves`` a list.
+    4-vector ``theta``; ``state.theta`` a 4-vector and ``state.opt_leaves`` the optimiser's leaves: whole
+    numbers in ``[0, n_steps]`` (Adam's step count) or 4-vectors (its moments).  Every number of a
+    4-vector within ``+-MAX_LEAF`` (1e30), so that it stays finite in float32.
     """
 
     def bad(why):
@@ -99,9 +134,9 @@ def validate_checkpoint(data: dict, path, *, n_steps: int) -> None:
         bad("checksum mismatch: the file was edited or damaged")
     step, wall, hist, best, state = (data.get(k) for k in ("step", "wall_s", "history", "best", "state"))
     if not _is_int(step) or not 0 <= step <= n_steps:
-        bad(f"step must be a whole number in [0, {n_steps}], got {step!r}")
-    if not _is_num(wall) or wall < 0:
-        bad(f"wall_s must be a finite number >= 0, got {wall!r}")
+        bad(f"step must be a whole number in [0, {n_steps}], got {_show(step)}")
+    if not _is_num(wall) or not 0 <= wall <= 1e9:
+        bad(f"wall_s must be a number of seconds in [0, 1e9], got {_show(wall)}")
     if not isinstance(hist, list) or len(hist) != step + 1:
         bad(f"history must list {step + 1} records for step {step}, got "
             f"{len(hist) if isinstance(hist, list) else type(hist).__name__}")
@@ -119,8 +154,18 @@ def validate_checkpoint(data: dict, path, *, n_steps: int) -> None:
     if not isinstance(best, dict) or not _is_int(best.get("step")) or not 0 <= best["step"] <= step:
         bad(f"best.step must be a whole number in [0, {step}]")
     if not _is_num(best.get("train_hard")) or not 0.0 <= best["train_hard"] <= 1.0:
-        bad(f"best.train_hard must be a fraction in [0, 1], got {best.get('train_hard')!r}")
+        bad(f"best.train_hard must be a fraction in [0, 1], got {_show(best.get('train_hard'))}")
     if not _theta(best.get("theta")):
         bad("best.theta must be 4 finite numbers")
     if not isinstance(state, dict) or not _theta(state.get("theta")) or not isinstance(state.get("opt_leaves"), list):
-        bad("state must hold theta (4 finite numbers) and opt_leaves (a list)")
+        bad(f"state must hold theta (4 finite numbers within +-{MAX_LEAF:g}) and opt_leaves (a list)")
+    leaves = state["opt_leaves"]
+    if len(leaves) > 16:
+        bad(f"state.opt_leaves must hold the optimiser's few leaves, got {len(leaves)}")
+    for i, leaf in enumerate(leaves):
+        if _is_int(leaf):
+            if not 0 <= leaf <= n_steps:
+                bad(f"state.opt_leaves[{i}] (a step count) must be a whole number in [0, {n_steps}], got {_show(leaf)}")
+        elif not _theta(leaf):
+            bad(f"state.opt_leaves[{i}] must be a step count or 4 finite numbers within +-{MAX_LEAF:g}, got "
+                f"{_show(leaf)}")
