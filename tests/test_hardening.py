@@ -401,3 +401,32 @@ def test_11_a_checkpoint_is_read_with_a_bound(here, capsys, monkeypatch):
     (here / "deep.ckpt.json").write_text('{"settings": ' + "[" * 100000 + "]" * 100000 + "}")
     with pytest.raises(InputError, match="corrupt"):
         ck.read_checkpoint(here / "deep.ckpt.json")
+
+
+# ---------------------------------------------------------------- 7. sample sizes checked against memory, before work
+
+@pytest.mark.parametrize("argv, words", [
+    (["measure", "--n-validation", "10000000000"], "--n-validation 10000000000 gives 10,000,000,000 closed-loop runs"),
+    (["measure", "--rig", "default", "--plants", "1000000000"], "--plants 1000000000 x --n-validation"),
+    (["optimize", "--n-train", "10000000000"], "--n-train 10000000000"),
+    (["optimize", "--n-validation", "10000000000"], "--n-validation 10000000000"),
+    (["optimize", "--rig", "default", "--n-train", "10000000000"], "--plants 48 x --n-train 10000000000"),
+    (["optimize", "--rig", "default", "--validation-plants", "10000000000"], "--validation-plants 10000000000 x"),
+    (["optimize", "--rig", "default", "--n-validation", "10000000000"], "x --n-validation 10000000000"),
+])
+def test_7_sample_sizes_are_capped_before_any_work(argv, words, here, capsys, monkeypatch):
+    import ripjax.cli.controllers as controllers
+    import ripjax.search.gradient as gradient
+    import ripjax.search.robust as robust
+
+    def no_work(*a, **k):
+        raise AssertionError("work started before the sample size was checked")
+
+    for mod, name in ((controllers, "gains"), (gradient, "run_search"), (robust, "run_robust_gradient"),
+                      (robust, "run_robust_cmaes")):
+        monkeypatch.setattr(mod, name, no_work)
+    out = "o.json" if argv[0] == "optimize" else "o"
+    assert run_here([*argv, "--out", out, "--quiet"]) == 2
+    line = one_line(capsys, argv[0], words, "GiB of available memory holds at most")
+    assert len(line) < 400
+    assert not (here / out).exists()

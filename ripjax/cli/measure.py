@@ -10,6 +10,7 @@ from .options import (
     add_poles,
     add_rig,
     add_run_options,
+    check_runs,
     check_steps,
     given,
     integer,
@@ -71,6 +72,10 @@ def run(args) -> int:
     check_steps(args)
     refuse_without_rig(args, "plants", "plant_seed")
     rig = load_rig_option(args)
+    if rig is None:
+        check_runs(f"--n-validation {args.n_validation}", args.n_validation)
+    else:
+        check_runs(f"--plants {args.plants} x --n-validation {args.n_validation}", args.plants * args.n_validation)
     if rig is not None:
         for dest, what in (("arm_limit", "--arm-limit"), ("reach_resolution", "--reach-resolution")):
             if getattr(args, dest) is not None and (dest == "arm_limit" or given(args, dest)):

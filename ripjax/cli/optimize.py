@@ -21,6 +21,7 @@ from .options import (
     add_rig,
     add_u_max,
     as_input_error,
+    check_runs,
     check_steps,
     first_line,
     given,
@@ -244,6 +245,8 @@ def run(args) -> int:
     params = load_params(args)
     args.dt = 1e-3
     check_steps(args)
+    check_runs(f"--n-train {args.n_train}", args.n_train)
+    check_runs(f"--n-validation {args.n_validation}", args.n_validation)
     with as_input_error():
         settings = SearchSettings(init=args.init, objective=args.objective, u_max=args.u_max,
                                   steps=args.steps if args.method == "gradient" else DEFAULT_STEPS,
@@ -385,6 +388,9 @@ def _run_rig(args) -> int:
     load_params(args)  # a bad --params is one line before any work
     n_train = args.n_train if given(args, "n_train") else 128
     n_validation = args.n_validation if given(args, "n_validation") else 4096
+    check_runs(f"--plants {args.plants} x --n-train {n_train}", args.plants * n_train)
+    check_runs(f"--validation-plants {args.validation_plants} x --n-validation {n_validation}",
+               args.validation_plants * n_validation)
     with as_input_error():
         init = resolve_poles(args.init)
         theta0 = poles_to_theta(init.poles)

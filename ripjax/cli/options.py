@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
 from contextlib import contextmanager
 
@@ -18,6 +19,7 @@ from ..errors import InputError, quoted
 
 __all__ = [
     "CLIError",
+    "check_runs",
     "CLIInterrupt",
     "Parser",
     "first_line",
@@ -153,6 +155,36 @@ def integer(minimum: int, maximum: int | None = None):
 
     parse.__name__ = "integer"
     return parse
+
+
+BYTES_PER_RUN = 256
+"""What one closed-loop run of a batch needs in memory at least (its start, its verdict record, the
+reductions): ``check_runs`` refuses a sample that cannot fit, before any work."""
+
+
+def available_memory() -> int:
+    """Bytes of memory available now (``MemAvailable`` of /proc/meminfo; else the physical memory)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 2**34  # 16 GiB: a guess where the system does not say
+
+
+def check_runs(what: str, runs: int, bytes_per_run: int = BYTES_PER_RUN) -> None:
+    """Refuse, before any work, a sample of ``runs`` closed-loop runs that cannot fit in memory; the message
+    names the options (``what``) and the limit."""
+    avail = available_memory()
+    cap = max(1, avail // bytes_per_run)
+    if runs > cap:
+        raise CLIError(f"{what} gives {runs:,} closed-loop runs; this machine's {avail / 2**30:.1f} GiB of available "
+                       f"memory holds at most {cap:,} (at least {bytes_per_run} bytes each): give a smaller sample")
 
 
 FLOAT32_MAX = 3.4028234663852886e38
