@@ -430,3 +430,25 @@ def test_7_sample_sizes_are_capped_before_any_work(argv, words, here, capsys, mo
     line = one_line(capsys, argv[0], words, "GiB of available memory holds at most")
     assert len(line) < 400
     assert not (here / out).exists()
+
+
+# ---------------------------------------------------------------- decided: optimize --out through a symlink writes the
+#                                                                      target (locked there); the link stays a link
+
+def test_decided_optimize_out_through_a_symlink_keeps_the_link(here, monkeypatch):
+    import ripjax.search.baselines as baselines
+
+    seen = {}
+
+    def tiny(method, settings, budget, **kw):
+        seen["lock"] = sorted(p.name for p in (here / "store").iterdir())
+        return {"poles": [[-5.0, 3.0], [-5.0, -3.0], [-5.0, 0.0], [-4.1, 0.0]], "K": [0.0] * 4, "u_max": None,
+                "evals": 1, "train_hard": 0.5, "start_train_hard": 0.5, "measures": {}, "improved": False}
+
+    monkeypatch.setattr(baselines, "run_baseline", tiny)
+    (here / "store").mkdir()
+    (here / "r.json").symlink_to(here / "store" / "result.json")
+    rc = run_here(["optimize", "--method", "cmaes", "--out", "r.json", "--quiet"])
+    assert (here / "r.json").is_symlink() and (here / "store" / "result.json").is_file(), rc
+    assert seen["lock"] == ["result.json.lock"]  # the target is locked, beside it
+    assert json.loads((here / "r.json").read_text())["complete"] is True

@@ -173,6 +173,12 @@ def check_out_file(text) -> Path:
         raise CLIError(f"--out must be a .json file, got {out}")
     if out.is_dir():
         raise CLIError(f"--out {out} is a folder; give a .json file name")
+    if out.is_symlink():  # write through the link: lock and replace its target, never the link itself
+        import os
+
+        out = Path(os.path.realpath(out))
+        if out.is_dir():
+            raise CLIError(f"--out {text} links to the folder {out}; give a .json file name")
     check_out_parent(out)
     return out
 
