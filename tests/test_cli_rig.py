@@ -81,7 +81,7 @@ def test_sweep_rig_verdicts(here, gains, capsys):
             "--t-final", T, "--out", "sw"]
     assert run_here(argv) == 0
     table = rows(here / "sw" / "sweep.csv")
-    assert list(table[0]) == ["x1_rad", "MP_C2_rad", "C2_fell", "C2_caught", "C2_fell_at_s"]
+    assert list(table[0]) == ["x1_rad", "MP_C2_rad", "C2_fell", "C2_caught", "C2_fell_at_s", "C2_status"]
     x0 = np.zeros((5, 4))
     x0[:, 0] = np.linspace(-1, 1, 5)
     v = rig_verdicts(np.asarray(gains["C2"]), x0, t_final=T)

@@ -452,3 +452,26 @@ def test_decided_optimize_out_through_a_symlink_keeps_the_link(here, monkeypatch
     assert (here / "r.json").is_symlink() and (here / "store" / "result.json").is_file(), rc
     assert seen["lock"] == ["result.json.lock"]  # the target is locked, beside it
     assert json.loads((here / "r.json").read_text())["complete"] is True
+
+
+# ---------------------------------------------------------------- decided: sweep.csv and the summary tell "blew up"
+#                                                                      from "fell" (a status column, counts of each)
+
+def test_decided_sweep_tells_blew_up_from_fell(here, capsys):
+    # from x4(0) = 1e150 the first step is not finite: blew up, not a fall; x2(0) = 2.5 falls
+    assert run_here(["sweep", "--poles", "C2", "--axis", "x4", "--range", "-1e150", "1e150", "--points", "3",
+                     "--t-final", "0.5", "--out", "s"]) == 0
+    out = capsys.readouterr().out
+    from conftest import rows
+
+    table = rows(here / "s" / "sweep.csv")
+    assert [r["C2_status"] for r in table] == ["blew_up", "held", "blew_up"]
+    assert [r["C2_fell_at_s"] for r in table] == ["", "", ""]
+    assert "0 fell, 2 blew up numerically" in out
+    rec = json.loads((here / "s" / "run.json").read_text())["results"]["C2"]
+    assert (rec["held_starts"], rec["fell_starts"], rec["blew_up_starts"]) == (1, 0, 2)
+    assert run_here(["sweep", "--poles", "C2", "--axis", "x2", "--range", "-2.5", "2.5", "--points", "3",
+                     "--t-final", "0.5", "--out", "f"]) == 0
+    table = rows(here / "f" / "sweep.csv")
+    assert [r["C2_status"] for r in table] == ["fell", "held", "fell"] and table[0]["C2_fell_at_s"] != ""
+    assert "blew up" not in capsys.readouterr().out

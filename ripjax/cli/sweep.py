@@ -133,17 +133,23 @@ def run(args) -> int:
         fell = mp >= FAIL_ANGLE
         caught = np.stack([v.caught for v in results_v])
         event = np.stack([np.asarray(v.event_time, dtype=np.float64) for v in results_v])
+        from ..closed_loop import BLEW_UP, VERDICTS
+
+        code = np.stack([np.asarray(v.verdict, dtype=int) for v in results_v])
+        blew = code == BLEW_UP  # not held, but not a fall either: a step was not finite (see the status column)
+        status = np.asarray([w.replace(" ", "_") for w in VERDICTS], dtype=object)[code]
         header = [f"{a}_{UNITS[a].replace('/', '_per_')}" for a in names]
         for c in controllers:  # MP as eq. (27) over [0, t_f]; after a fall it measures the whirl: see fell_at_s
-            header += [f"MP_{c.slug}_rad", f"{c.slug}_fell", f"{c.slug}_caught", f"{c.slug}_fell_at_s"]
+            header += [f"MP_{c.slug}_rad", f"{c.slug}_fell", f"{c.slug}_caught", f"{c.slug}_fell_at_s",
+                       f"{c.slug}_status"]
         cols = [AXES.index(a) for a in names]
 
         def when(i, j):
-            return f"{event[i, j]:.6g}" if fell[i, j] and np.isfinite(event[i, j]) else ""
+            return f"{event[i, j]:.6g}" if fell[i, j] and not blew[i, j] and np.isfinite(event[i, j]) else ""
 
         rows = ([f"{x0[j, i]:.10g}" for i in cols]
                 + [v for i in range(len(controllers))
-                   for v in (f"{mp[i, j]:.6f}", int(fell[i, j]), int(caught[i, j]), when(i, j))]
+                   for v in (f"{mp[i, j]:.6f}", int(fell[i, j]), int(caught[i, j]), when(i, j), status[i, j])]
                 for j in range(x0.shape[0]))
         write_csv(out.path("sweep.csv"), header, rows)
 
@@ -173,6 +179,8 @@ def run(args) -> int:
                 results[c.label] = {"held_starts": int((~fell[i]).sum()), "caught_starts": int(caught[i].sum()),
                                     "starts": int(mp.shape[1]), "held_fraction": float((~fell[i]).mean()),
                                     "caught_fraction": float(caught[i].mean())}
+        for i, c in enumerate(controllers):  # "not held" is a fall or a numerical blow-up: say which
+            results[c.label].update(fell_starts=int((fell[i] & ~blew[i]).sum()), blew_up_starts=int(blew[i].sum()))
         save_figure(fig, out.path("sweep.png"), args, settings)
         record(out, args, params, settings, controllers, K, files=["sweep.csv", "sweep.png"], results=results)
 
@@ -181,6 +189,9 @@ def run(args) -> int:
             r = results[c.label]
             where = "" if rig is None else " on the rig"
             line = f"{c.label}{where}: held {r['held_starts']}/{r['starts']} starts, caught {r['caught_starts']}"
+            if r["blew_up_starts"]:
+                line += (f" ({r['fell_starts']} fell, {r['blew_up_starts']} blew up numerically: a step was not "
+                         "finite, see the status column)")
             if "held_interval_around_0" in r:
                 iv, cv = r["held_interval_around_0"], r["caught_interval_around_0"]
                 line += (f"; held interval around 0: [{iv[0]:.4g}, {iv[1]:.4g}] {UNITS[names[0]]}" if iv
