@@ -55,6 +55,11 @@ def _caught_share(m: dict):
     return None
 
 
+def _cell(text: str) -> str:
+    """Text for a Markdown table cell: a ``|`` (as in ``|u| ≤ 10 V``) would end the cell, so it is escaped."""
+    return str(text).replace("|", "\\|")
+
+
 def write_table(summary: dict, path) -> str:
     """The comparison table (Markdown) of every setting and method; written to ``path`` and returned.
 
@@ -88,7 +93,8 @@ def write_table(summary: dict, path) -> str:
             m = r["measures"]
             held = m.get("held", m.get("fraction"))
             lines.append(
-                f"| {setting_title(name, r.get('u_max'))} | {_LABEL[key]} | {poles_label(_complex(r['poles']))} | "
+                f"| {_cell(setting_title(name, r.get('u_max')))} | {_cell(_LABEL[key])} | "
+                f"{_cell(poles_label(_complex(r['poles'])))} | "
                 f"{num(held)} | {num(_caught_share(m))} | {reach(m, 'x2', 'held')} / {reach(m, 'x2', 'caught')} | "
                 f"{reach(m, 'x1', 'held')} / {reach(m, 'x1', 'caught')} | {pct(m, 'peak_u_V', 'p90', '{:.1f}')} | "
                 f"{pct(m, 'arm_travel_rad', 'p90')} | {pct(m, 'settling_time_s', 'p50')} / "
