@@ -117,7 +117,8 @@ def _entries(token: str, text: str) -> list[complex]:
         return [_number(token, text)]
     head, sep, tail = token.partition("±")
     if "±" in tail or not head.strip():
-        raise InputError(f"cannot read {quoted(token.strip())} in the pole list {quoted(text)}: '±' pairs are written a±bj")
+        raise InputError(f"cannot read {quoted(token.strip())} in the pole list {quoted(text)}: '±' pairs are "
+                         "written a±bj")
     a, b = _number(head, text), _number(tail, text)
     if b.real != 0 or b.imag == 0:
         raise InputError(f"cannot read {quoted(token.strip())} in the pole list {quoted(text)}: after '±' comes the "
@@ -198,7 +199,8 @@ def parse_lqr_spec(text: str) -> tuple[np.ndarray, float, str]:
         values[key] = value
     missing = [k for k in ("Q", "R") if k not in values]
     if missing:
-        raise InputError(f"{' and '.join(missing)} missing in {quoted(spec)}; give both, e.g. lqr:Q=diag(10,10,1,1),R=1")
+        raise InputError(f"{' and '.join(missing)} missing in {quoted(spec)}; give both, e.g. "
+                         "lqr:Q=diag(10,10,1,1),R=1")
     q = values["Q"]
     m = re.fullmatch(r"diag\((.*)\)", q, flags=re.IGNORECASE)
     if m:
@@ -211,7 +213,8 @@ def parse_lqr_spec(text: str) -> tuple[np.ndarray, float, str]:
         diag = np.full(_N, _lqr_number(q, "Q", spec))
         q_text = _num_text(diag[0])
     if np.any(diag < 0):
-        raise InputError(f"Q must be positive semi-definite: its diagonal entries must be >= 0, got {quoted(q)} in {quoted(spec)}")
+        raise InputError(f"Q must be positive semi-definite: its diagonal entries must be >= 0, got {quoted(q)} in "
+                         f"{quoted(spec)}")
     r = _lqr_number(values["R"], "R", spec)
     if r <= 0:
         raise InputError(f"R must be > 0, got {quoted(values['R'])} in {quoted(spec)}")

@@ -5,10 +5,10 @@ where the process itself is the subject (the signal test, marked slow).
 """
 
 import json
-import signal
-import time
 import math
 import os
+import signal
+import time
 
 import numpy as np
 import pytest
@@ -265,8 +265,8 @@ def test_10_designer_api_is_strict_json(monkeypatch):
         "a": [1.0, None], "b": {"c": None}, "d": 2.0, "non_finite": ["a[1]", "b.c"]}
 
 
-# ---------------------------------------------------------------- 5. float32 on a small plant: linearise and place in
-#                                                                      float64; say what is wrong (not "not controllable")
+# ---------------------------------------------------------------- 5. float32 on a small plant: linearise and place
+#                                                                      in float64; say what is wrong
 
 SMALL = "m = 1e-6\nr = 1e-6\nL = 1e-6\ng = 1e-6\nJe = 1e-6\nBe = 0.004\nKm = 0.1513\nKf = 0.0805\n"
 
@@ -350,7 +350,7 @@ def test_9_sigterm_during_optimize_exits_143(where, argv, here, capsys, monkeypa
     assert not (here / "o.json").exists() and signal.getsignal(signal.SIGTERM) is before
 
 
-# ---------------------------------------------------------------- 11. the checkpoint reader: bounded, every field ranged
+# ---------------------------------------------------------------- 11. the checkpoint reader: bounded, fields ranged
 
 def _valid_checkpoint(n_steps=4):
     from ripjax.search.checkpoint import seal
@@ -475,3 +475,36 @@ def test_decided_sweep_tells_blew_up_from_fell(here, capsys):
     table = rows(here / "f" / "sweep.csv")
     assert [r["C2_status"] for r in table] == ["fell", "held", "fell"] and table[0]["C2_fell_at_s"] != ""
     assert "blew up" not in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- decided: --lr 1e300 names --lr (not "K must be
+#                                                                      finite"), and an error quotes at most 200 chars
+
+def test_decided_lr_error_names_what_was_given(here, capsys):
+    from ripjax.search.gradient import SearchSettings
+
+    for argv in (["optimize"], ["optimize", "--rig", "default"]):
+        assert run_here([*argv, "--lr", "1e300", "--out", "o.json"]) == 2
+        line = one_line(capsys, "optimize", "--lr must be at most 100", "1e300")
+        assert "K must be finite" not in line
+    with pytest.raises(InputError, match="lr must be at most 100"):
+        SearchSettings(lr=1e300)
+
+
+def test_decided_error_messages_quote_at_most_200_characters(here, capsys):
+    from ripjax.errors import quoted
+
+    q = quoted("x" * 60000)
+    assert q.endswith("... (60000 characters)") and len(q) < 240 and quoted("-1,-5") == "'-1,-5'"
+    from ripjax.cli.options import first_line
+
+    assert len(first_line(InputError("y" * 10**6))) < 1100  # the CLI's last guard on any message
+    long_poles = "-1," * 20000 + "-2"
+    assert run_here(["simulate", "--poles", long_poles, "--t-final", "0.05", "--out", "o"]) == 2
+    line = one_line(capsys, "simulate", "(60002 characters)")
+    assert len(line) < 600
+    assert run_here(["simulate", "--x0", "1," * 30000, "--t-final", "0.05", "--out", "o"]) == 2
+    assert len(one_line(capsys, "simulate", "characters)")) < 600
+    (here / "r.toml").write_text("".join(f"key_{'k' * 50}_{i} = 1\n" for i in range(2000)))
+    assert run_here(["simulate", "--rig", "r.toml", "--t-final", "0.05", "--out", "o"]) == 2
+    assert len(one_line(capsys, "simulate", "and 1995 more")) < 700

@@ -10,6 +10,7 @@ import math
 import sys
 from pathlib import Path
 
+from .feedback import enabled, stage
 from .options import (
     CLIError,
     CLIInterrupt,
@@ -27,6 +28,7 @@ from .options import (
     given,
     integer,
     json_safe,
+    learning_rate,
     load_params,
     load_rig_option,
     parse_u_max,
@@ -35,7 +37,6 @@ from .options import (
     rig_record,
     rig_u_max,
 )
-from .feedback import enabled, stage
 from .output import FileLock, WriteError, check_out_parent, make_parents, remove_empty
 
 __all__ = ["NAME", "HELP", "EPILOG", "add_arguments", "run", "parse_init", "parse_u_max", "format_result_poles"]
@@ -148,7 +149,7 @@ def add_arguments(p) -> None:
     p.add_argument("--out", required=True, metavar="FILE.json", help="result file (JSON)")
     p.add_argument("--resume", action="store_true", help="continue from <out>.ckpt.json")
     p.add_argument("--force", action="store_true", help="overwrite an existing result or checkpoint")
-    p.add_argument("--lr", type=positive_float, default=0.05, action=Given,
+    p.add_argument("--lr", type=learning_rate, default=0.05, action=Given,
                    help="Adam learning rate on theta (default 0.05)")
     p.add_argument("--n-train", type=integer(1), default=1024, action=Given,
                    help="training states (Sobol, seed 1, exactly this many; default 1024, with --rig 128)")

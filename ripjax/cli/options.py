@@ -64,9 +64,15 @@ class CLIInterrupt(KeyboardInterrupt):
     """Ctrl-C or SIGTERM, with a message saying what was kept (exit code 130)."""
 
 
+MAX_MESSAGE = 1000
+"""The longest error line the CLI prints (messages quote at most 200 characters of an input, see
+:func:`ripjax.errors.quoted`; this is the guard for any other)."""
+
+
 def first_line(exc: BaseException) -> str:
     text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
+    line = text.splitlines()[0] if text else type(exc).__name__
+    return line if len(line) <= MAX_MESSAGE else f"{line[:MAX_MESSAGE]}... ({len(line)} characters)"
 
 
 @contextmanager
@@ -136,6 +142,14 @@ def positive_float(text: str) -> float:
     v = _number(text)
     if not math.isfinite(v) or v <= 0:
         raise OptionValueError(f"must be a positive finite number, got {text!r}")
+    return v
+
+
+def learning_rate(text: str) -> float:
+    """``--lr``: a positive number, at most :data:`ripjax.search.gradient.MAX_LR` (100)."""
+    v = positive_float(text)
+    if v > 100.0:
+        raise OptionValueError(f"must be at most 100 (a step in the design space theta; default 0.05), got {text!r}")
     return v
 
 
