@@ -57,6 +57,11 @@ OBJECTIVES = ("caught", "held")
 """``caught`` (default): held and settled at t_f; ``held``: MP < pi only (the paper's criterion)."""
 
 
+MAX_LR = 100.0
+"""The largest Adam learning rate a search takes: beyond it one step throws theta (the design space, where
+the poles span the box over a few units) past any pole the box holds, and float32 past its range."""
+
+
 @dataclass(frozen=True)
 class SearchSettings:
     """Everything that determines a search run (its fingerprint guards ``resume``)."""
@@ -105,6 +110,9 @@ class SearchSettings:
                 raise InputError(f"{name} must be a whole number >= 0, got {v!r}")
         for name in ("lr", "tau_start", "tau_end", "width_start", "width_end", "softness_start", "softness_end"):
             positive_float(name, getattr(self, name))
+        if float(self.lr) > MAX_LR:
+            raise InputError(f"lr must be at most {MAX_LR:g} (a step in the design space theta; default 0.05), got "
+                             f"{self.lr!r}")
         q = self.grad_clip_quantile
         if q is not None and not (isinstance(q, int | float) and 0.0 < q <= 1.0):
             raise InputError(f"grad_clip_quantile must be in (0, 1] or None, got {q!r}")
@@ -267,8 +275,8 @@ def _state_from_json(state, opt, dtype):
             raise ValueError("optimizer state has the wrong structure")
         new = [jnp.asarray(v, dtype=t.dtype).reshape(t.shape) for v, t in zip(loaded, leaves, strict=True)]
         return theta, jax.tree_util.tree_unflatten(treedef, new)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"checkpoint is corrupt: cannot restore the optimiser state ({exc})") from None
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"checkpoint is corrupt: cannot restore the optimiser state ({str(exc)[:200]})") from None
 
 
 def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoint_every: int = 1,
