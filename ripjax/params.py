@@ -129,6 +129,8 @@ def _short(text: str, n: int = 40) -> str:
 def _describe(value) -> str:
     if value is None:
         return "None"
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 13000:
+        return "an integer of over 3900 digits"  # repr() of one beyond 4300 digits raises
     if isinstance(value, str | bytes):
         hint = " (convert it with float() first)" if _is_number_text(value) else ""
         return f"the string {_short(repr(value))}{hint}"
@@ -369,6 +371,10 @@ def _resolve(path) -> Path:
                      f"(or the path of a TOML file)")
 
 
+MAX_PARAMS_FILE_BYTES = 1 << 20
+"""The largest parameter file read (1 MiB)."""
+
+
 def load_params(path) -> Params:
     """Read a plant from a TOML parameter file (see the module docstring for the layout), or a shipped preset
     by name (:func:`preset_names`: ``"srv02-rotpen"``, ``"qube-servo-2"``).
@@ -390,13 +396,20 @@ def load_params(path) -> Params:
     if not p.is_file():
         raise InputError(f"parameter file {p} is not a file")
     try:
-        text = p.read_text(encoding="utf-8")
+        with open(p, "rb") as fh:  # bounded: a parameter file is a few lines
+            raw = fh.read(MAX_PARAMS_FILE_BYTES + 1)
+        text = None if len(raw) > MAX_PARAMS_FILE_BYTES else raw.decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read parameter file {p}: {exc}") from None
+    if text is None:
+        raise InputError(f"parameter file {p} is larger than {MAX_PARAMS_FILE_BYTES // 1024} KiB; a parameter file "
+                         "is a few lines")
     try:
         data = _toml.loads(text)
     except _toml.TOMLDecodeError as exc:
-        raise InputError(f"parameter file {p} is not valid TOML: {str(exc).splitlines()[0]}") from None
+        raise InputError(f"parameter file {p} is not valid TOML: {str(exc).splitlines()[0][:200]}") from None
+    except (ValueError, RecursionError) as exc:  # e.g. an integer of more than 4300 digits
+        raise InputError(f"parameter file {p} cannot be read: {str(exc).splitlines()[0][:200]}") from None
     return params_from_mapping(data, str(p))
 
 

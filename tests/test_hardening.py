@@ -508,3 +508,22 @@ def test_decided_error_messages_quote_at_most_200_characters(here, capsys):
     (here / "r.toml").write_text("".join(f"key_{'k' * 50}_{i} = 1\n" for i in range(2000)))
     assert run_here(["simulate", "--rig", "r.toml", "--t-final", "0.05", "--out", "o"]) == 2
     assert len(one_line(capsys, "simulate", "and 1995 more")) < 700
+
+
+@pytest.mark.parametrize("text, words", [
+    ("m = " + "9" * 5000 + "\n", "cannot be read"),
+    ("m = inf\n", "must be finite"),
+])
+def test_4_parameter_file_loader_is_one_line(text, words, here, capsys):
+    base = ripjax.params.params_to_toml(ripjax.PAPER_PARAMS).splitlines()
+    (here / "p.toml").write_text("\n".join(line for line in base if not line.startswith("m ")) + "\n" + text)
+    with pytest.raises(InputError) as e:
+        ripjax.load_params(here / "p.toml")
+    assert words in str(e.value) and len(str(e.value)) < 400
+    assert run_here(["simulate", "--params", "p.toml", "--t-final", "0.05", "--out", "o"]) == 2
+    one_line(capsys, "simulate", words)
+    with pytest.raises(InputError, match="over 3900 digits"):  # the library's Params: the same field check
+        ripjax.PAPER_PARAMS.replace(m=10**5000)
+    (here / "z.toml").symlink_to("/dev/zero")
+    with pytest.raises(InputError, match="not a file"):
+        ripjax.load_params(here / "z.toml")
