@@ -101,3 +101,23 @@ def test_the_summary_names_the_chosen_step_and_its_score():
 
     text = _chosen_text({"best_step": 40, "steps": 120, "train_hard": 0.6512, "start_train_hard": 0.5}, "caught")
     assert text.startswith("step 40 of 120, by training caught 0.651 (start 0.500)")
+
+
+def test_a_gain_on_the_command_line_runs_as_given(here, capsys, gains):
+    import json
+
+    from conftest import run_here
+
+    K = ",".join(repr(float(k)) for k in gains["C2"])
+    assert run_here(["simulate", "--gain", K, "--poles", "C2", "--x0", "0,0.5,0,0", "--t-final", "0.5",
+                     "--out", "g"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    c2 = next(line for line in out if line.startswith("C2 from"))
+    k = next(line for line in out if line.startswith("K = [-0.924769, 6.58463, -0.316268, 0.792093] from"))
+    assert c2.split(":", 1)[1] == k.split(":", 1)[1]  # the same gain, the same run
+    rec = json.loads((here / "g" / "run.json").read_text())["controllers"][1]
+    assert rec["K"] == [float(v) for v in K.split(",")]  # used as given, u = -K x
+    poles = sorted((round(a, 3), round(b, 3)) for a, b in rec["poles_re_im"])  # K given to 17 digits
+    assert poles == [(-5.0, -3.0), (-5.0, 0.0), (-5.0, 3.0), (-4.1, 0.0)]
+    assert run_here(["simulate", "--gain", "1,2,3", "--out", "h"]) == 2
+    assert "--gain needs four finite numbers k1,k2,k3,k4 (u = -K x), got '1,2,3'" in capsys.readouterr().err

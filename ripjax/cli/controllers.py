@@ -29,25 +29,52 @@ class Controller:
     """A resolved ``--poles`` value: ``label``, ``slug``, ``poles`` (4,) complex, ``source`` (the
     text given) and ``u_max`` (the limit an optimised set was made for, or ``None``)."""
 
-    __slots__ = ("label", "slug", "poles", "source", "u_max")
+    __slots__ = ("label", "slug", "poles", "source", "u_max", "K")
 
     def __init__(self, pole_set):
         self.label, self.poles, self.source, self.u_max = (pole_set.label, pole_set.poles, pole_set.source,
                                                             pole_set.u_max)
+        self.K = getattr(pole_set, "K", None)  # a --gain: used as given, not placed
         self.slug = slug(pole_set.label)
 
 
+class _GainSet:
+    """A ``--gain`` value as a pole set: the label shows K, ``poles`` are eig(A - B K) on the plant."""
+
+    def __init__(self, K, params):
+        import numpy as np
+
+        from ..place import plant_matrices
+
+        self.K = np.asarray(K, dtype=np.float64)
+        A, B = plant_matrices(params)
+        self.poles = np.linalg.eigvals(np.asarray(A, np.float64) - np.asarray(B, np.float64).reshape(4, 1)
+                                       @ self.K.reshape(1, 4))
+        self.label = "K = [" + ", ".join(f"{k:g}" for k in self.K) + "]"
+        self.source, self.u_max = ",".join(repr(float(k)) for k in self.K), None
+
+
 def pole_sets(texts, args) -> list:
-    """``--poles`` values as :class:`Controller` objects; the same controller twice is refused.
-    An ``lqr:`` spec is solved on the ``--params`` plant."""
+    """``--poles`` values, then ``--gain`` values, as :class:`Controller` objects; the same controller
+    twice is refused.  An ``lqr:`` spec is solved on the ``--params`` plant.  With ``--gain`` and no
+    ``--poles``, the default pole sets (``texts``) are not added."""
     from ..poles import resolve_poles
 
     params = load_params(args) if getattr(args, "params", None) is not None else None
+    gains_given = list(getattr(args, "gain", None) or [])
+    if gains_given and not getattr(args, "poles", None):
+        texts = []
 
     sets, labels, slugs = [], set(), set()
-    for text in texts:
+    items = [("poles", t) for t in texts] + [("gain", k) for k in gains_given]
+    for kind, text in items:
         with as_input_error():
-            ps = Controller(resolve_poles(text, optimized_path=getattr(args, "optimized", None), params=params))
+            if kind == "gain":
+                from ..params import PAPER_PARAMS
+
+                ps = Controller(_GainSet(text, params if params is not None else PAPER_PARAMS))
+            else:
+                ps = Controller(resolve_poles(text, optimized_path=getattr(args, "optimized", None), params=params))
         if ps.label in labels or ps.slug in slugs:
             raise CLIError(f"the pole set {ps.label} is given twice")
         labels.add(ps.label)
@@ -66,7 +93,8 @@ def gains(controllers, params) -> dict:
 
     with as_input_error():
         A, B = plant_matrices(params)
-        return {ps.label: np.asarray(place(A, B, ps.poles), dtype=np.float64) for ps in controllers}
+        return {ps.label: ps.K if ps.K is not None else np.asarray(place(A, B, ps.poles), dtype=np.float64)
+                for ps in controllers}
 
 
 def note_limits(controllers, u_max) -> None:

@@ -56,6 +56,18 @@ POLES_HELP = ("a pole set: C1, C2 (any case), optimized:NAME (an entry of --opti
               "of an 'ripjax optimize' file given as --optimized) or four poles such as '-1,-5,-1+3j,-1-3j' (i or j)")
 
 
+def parse_gain(text: str) -> tuple:
+    """``--gain``: four finite numbers ``k1,k2,k3,k4`` (commas and/or spaces, optional brackets)."""
+    parts = [t for t in re.split(r"[,\s]+", str(text).strip().strip("[]()")) if t]
+    try:
+        values = tuple(float(t) for t in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise OptionValueError(f"--gain needs four finite numbers k1,k2,k3,k4 (u = -K x), got {text!r}")
+    return values
+
+
 class CLIError(InputError):
     """A mistake in the command line: printed as one line, exit code 2."""
 
@@ -227,7 +239,7 @@ def parse_state(text: str, float32: bool = False) -> list:
 
 # Options whose value may start with '-' and is not a number (a pole list, a state): argparse would
 # take "-1,-5,..." for an option, so "--poles -1,..." is rewritten as "--poles=-1,..." before parsing.
-_VALUE_OPTIONS = ("--poles", "--compare", "--x0", "--init")
+_VALUE_OPTIONS = ("--poles", "--compare", "--x0", "--init", "--gain")
 
 
 def normalise_argv(argv) -> list:
@@ -313,7 +325,11 @@ def add_run_options(p: argparse.ArgumentParser, what: str = "results") -> None:
 def add_poles(p: argparse.ArgumentParser, default: str = "C1 and C2", repeat: bool = True) -> None:
     if repeat:
         p.add_argument("--poles", action="append", metavar="POLES",
-                       help=f"{POLES_HELP}; repeat to compare (default: {default})")
+                       help=f"{POLES_HELP}; repeat to compare (default: {default}, unless --gain is given)")
+        p.add_argument("--gain", action="append", metavar="K1,K2,K3,K4", type=parse_gain,
+                       help="a state-feedback gain given directly, u = -K x (python-control's sign convention, "
+                            "as control.place and control.lqr return K), e.g. '-0.92,6.58,-0.32,0.79'; its "
+                            "closed-loop poles on --params are shown with it; repeat to compare, with --poles too")
     else:
         p.add_argument("--poles", metavar="POLES", help=f"{POLES_HELP} (default: {default})")
 
