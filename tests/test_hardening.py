@@ -527,3 +527,14 @@ def test_4_parameter_file_loader_is_one_line(text, words, here, capsys):
     (here / "z.toml").symlink_to("/dev/zero")
     with pytest.raises(InputError, match="not a file"):
         ripjax.load_params(here / "z.toml")
+
+
+def test_5_the_designer_says_why_a_small_plant_cannot_start(here):
+    from ripjax.design import serve
+    from ripjax.params import load_params
+
+    (here / "small.toml").write_text(SMALL)
+    said = []
+    assert serve("C2", params=load_params(here / "small.toml"), open_browser=False, port=0, log=said.append) == 2
+    assert len(said) == 1 and said[0].startswith("ripjax design: error: cannot place the poles")
+    assert "nearly uncontrollable" in said[0]

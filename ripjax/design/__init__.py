@@ -136,6 +136,8 @@ def serve(poles="C2", *, params=None, u_max=None, port: int = DEFAULT_PORT, open
                                   n_sobol=n_sobol, optimized_path=optimized_path)
         start = parse_pole_text(poles, optimized_path)
         grid = check_grid(grid)
+        engine = Engine(settings)  # the plant's linearisation, float64 whatever the precision
+        engine.gain(start)  # a plant on which the start cannot be placed: say why, before serving
     except (DesignError, ValueError) as exc:
         log(f"ripjax design: error: {exc}")
         return 2
@@ -146,7 +148,6 @@ def serve(poles="C2", *, params=None, u_max=None, port: int = DEFAULT_PORT, open
             f"pick another with --port N, or --port 0 for any free port")
         return 2
 
-    engine = Engine(settings)
     worker = Worker()
     registry = Registry()
     defaults = {"poles": start, "plane": plane, "grid": grid}
