@@ -50,3 +50,19 @@ def rows(path):
 
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+# ---------------------------------------------------------------- a clean end of an xdist run
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_sessionfinish(session):
+    """In an xdist worker, ignore SIGINT once its session is over.  The "KeyboardInterrupt" printed inside
+    JAX's gc callback after the 100 % line came from execnet: when a worker is still busy 5 s after the
+    controller asked it to end, execnet sends the worker a SIGINT (``execnet/gateway_base.py``,
+    ``_terminate_execution``: "sending ourselves a SIGINT"), and it landed in whatever ran then (JAX's gc
+    callback, freeing the session's arrays), where Python prints it as "Exception ignored".  Once the
+    session is over there is nothing left to interrupt."""
+    if hasattr(session.config, "workerinput"):
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -121,3 +121,21 @@ def test_a_gain_on_the_command_line_runs_as_given(here, capsys, gains):
     assert poles == [(-5.0, -3.0), (-5.0, 0.0), (-5.0, 3.0), (-4.1, 0.0)]
     assert run_here(["simulate", "--gain", "1,2,3", "--out", "h"]) == 2
     assert "--gain needs four finite numbers k1,k2,k3,k4 (u = -K x), got '1,2,3'" in capsys.readouterr().err
+
+
+def test_an_xdist_worker_ignores_execnets_late_sigint_once_its_session_is_over():
+    """execnet sends a worker still busy 5 s after shutdown a SIGINT, which was printed as a
+    KeyboardInterrupt inside JAX's gc callback after the 100 % line; conftest's hook ignores it then."""
+    import signal
+    import types
+
+    import conftest
+
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        conftest.pytest_sessionfinish(types.SimpleNamespace(config=types.SimpleNamespace()))  # not a worker
+        assert signal.getsignal(signal.SIGINT) is before
+        conftest.pytest_sessionfinish(types.SimpleNamespace(config=types.SimpleNamespace(workerinput={})))
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
