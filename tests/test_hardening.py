@@ -538,3 +538,35 @@ def test_5_the_designer_says_why_a_small_plant_cannot_start(here):
     assert serve("C2", params=load_params(here / "small.toml"), open_browser=False, port=0, log=said.append) == 2
     assert len(said) == 1 and said[0].startswith("ripjax design: error: cannot place the poles")
     assert "nearly uncontrollable" in said[0]
+
+
+def test_3_the_designer_page_takes_the_near_real_set_from_the_link_and_the_box(monkeypatch):
+    """The ``?poles=`` link (a 500 page before) and the pole box (no message before), in one page (its maps and
+    responses, computed by the engine as tested above, are not requested here)."""
+    from types import SimpleNamespace
+
+    from bokeh.document import Document
+
+    from ripjax.design.app import DesignPage, Registry
+    from ripjax.design.engine import DesignSettings, Engine, Worker
+
+    for name in ("_request_map", "_request_traj", "_request_all"):
+        monkeypatch.setattr(DesignPage, name, lambda self, *a, **k: None)
+    doc = Document()
+    link = SimpleNamespace(request=SimpleNamespace(arguments={"poles": [NEAR_REAL.encode()]}))
+    doc._session_context = lambda: link
+    worker = Worker()
+    try:
+        page = DesignPage(doc, Engine(DesignSettings(t_final=0.5, n_sobol=16)), worker, Registry(),
+                          {"poles": ripjax.C2, "grid": 5})
+        assert page._url_errors == [] and np.array_equal(np.sort(page.poles.real), [-4, -3, -2, -1])
+        assert np.all(page.poles.imag == 0) and page.pole_input.value == "-1, -2, -3, -4"
+        page._set_poles_from_text("-1-1e-10j,-2,-3,-5")
+        assert page.pole_error.text == "" and np.array_equal(np.sort(page.poles.real), [-5, -3, -2, -1])
+        page._set_poles_from_text("-1+1e-6j,-2,-3,-5")  # not near-real: a message, the set unchanged
+        assert "conjugate pairs" in page.pole_error.text and np.array_equal(np.sort(page.poles.real), [-5, -3, -2, -1])
+    finally:
+        deadline = time.monotonic() + 120
+        while (worker.pending() or worker.busy) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        worker.stop()
