@@ -45,6 +45,17 @@ markdown_extensions:
   - pymdownx.snippets:          # --8<-- "results/paper/paper_vs_ripjax.md": tables as the code wrote them
       base_path: ["."]
       check_paths: true         # a missing file fails the build
+  - pymdownx.arithmatex:        # $...$ and $$...$$, rendered by the KaTeX served with the site (offline)
+      generic: true
+
+extra_javascript:
+  - assets/katex/katex.min.js
+  - assets/katex/contrib/auto-render.min.js
+  - javascripts/katex.js
+
+extra_css:
+  - assets/katex/katex.min.css
+  - stylesheets/extra.css
 
 plugins:
   - search

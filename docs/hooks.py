@@ -105,13 +105,18 @@ def _first_line(doc: str | None) -> str:
 
 def top_level_names(package: Path = ROOT / "ripjax") -> list[tuple[str, str]]:
     """``(name, full path of what it is)`` for every ``from .module import name [as name]`` in
-    ``__init__.py`` (plus ``__all__`` entries defined the same way), in source order."""
+    ``__init__.py`` (at the top or under ``if _TYPE_CHECKING:``; plus ``__all__`` entries defined the same
+    way), in source order."""
     tree = ast.parse((package / "__init__.py").read_text())
     names, listed = [], None
     for node in ast.walk(tree):
         if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "__all__" for t in node.targets):
             listed = {ast.literal_eval(e) for e in node.value.elts}
-    for node in tree.body:
+    body = []
+    for node in tree.body:  # the core names are imported on first use, spelled out under `if _TYPE_CHECKING:`
+        is_typing_block = isinstance(node, ast.If) and ast.unparse(node.test).endswith("TYPE_CHECKING")
+        body += node.body if is_typing_block else [node]
+    for node in body:
         if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
             for alias in node.names:
                 public = alias.asname or alias.name
