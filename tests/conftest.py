@@ -1,16 +1,38 @@
 """Test configuration: the tests compare with float64 references, so x64 is enabled here.
 
 The library never changes JAX's configuration; ``test_precision.py`` checks float32 in a subprocess.
+
+Speed (issue #18): one persistent compilation cache for the whole suite, shared by the two xdist
+workers, every subprocess (``RIPJAX_CACHE_DIR``) and the next run (``.pytest_cache/jax-cache`` in the
+checkout, or ``$RIPJAX_TEST_CACHE_DIR``); the CLI runs in this process wherever the outputs, not the
+process, are the subject (:func:`run_here`); the paper's reproduction is computed once per worker
+(:func:`reproduction`; the files that use it share an xdist group, so once per run).
 """
+
+import contextlib
+import io
+import os
+from pathlib import Path
+from typing import NamedTuple
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
+_CACHE = os.environ.get("RIPJAX_TEST_CACHE_DIR") or str(Path(__file__).resolve().parent.parent / ".pytest_cache"
+                                                         / "jax-cache")
+os.environ["RIPJAX_CACHE_DIR"] = _CACHE  # inherited by every subprocess and read by in-process CLI runs
+jax.config.update("jax_compilation_cache_dir", _CACHE)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
 import pytest  # noqa: E402
 
 import ripjax  # noqa: E402
 from ripjax.search.verify import numpy_dynamics, reference_run  # noqa: E402,F401  (re-exported to the tests)
+
+WIRING_T = 0.5
+"""The one horizon (s) of the wiring tests (tests of what a command writes, not of the physics): every
+horizon compiles its own scan, so the suite uses as few as it can."""
 
 
 @pytest.fixture(scope="session")
@@ -24,22 +46,91 @@ def gains(lin):
     return {"C1": ripjax.place(A, B, ripjax.C1), "C2": ripjax.place(A, B, ripjax.C2)}
 
 
+_REPRODUCTION = {}
+
+
+def shared_reproduction():
+    """The paper's reproduction (float64, the paper's settings), computed once per process: test_paper
+    checks its numbers, test_cli_reproduce the command's wiring on the same result.  Returns
+    ``(reproduction, progress messages)``."""
+    if not _REPRODUCTION:
+        from ripjax.paper.reproduce import compute_reproduction
+
+        steps = []
+        _REPRODUCTION["rep"] = (compute_reproduction(progress=steps.append), steps)
+    return _REPRODUCTION["rep"]
+
+
+@pytest.fixture(scope="session")
+def reproduction():
+    return shared_reproduction()[0]
+
+
 # ---------------------------------------------------------------- the CLI in this process (test_cli*, shared)
 
+_JAX_KEYS = ("jax_enable_x64", "jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
+
+
 def run_here(argv):
-    """``ripjax.cli.main(argv)`` in this process; argparse's own refusals come back as their exit code."""
+    """``ripjax.cli.main(argv)`` in this process; argparse's own refusals come back as their exit code.
+
+    The command configures JAX as an entry point does (precision, cache); the test process's settings
+    are put back afterwards, so a ``--float32`` run does not change the tests after it.
+    """
     from ripjax.cli import main
 
+    saved = {k: getattr(jax.config, k) for k in _JAX_KEYS}
     try:
         return main([str(a) for a in argv])
     except SystemExit as exc:
         return exc.code
+    finally:
+        for k, v in saved.items():
+            if getattr(jax.config, k) != v:
+                jax.config.update(k, v)
+
+
+class Ran(NamedTuple):
+    """What :func:`run_captured` returns: the fields of ``subprocess.CompletedProcess`` that tests read."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def run_captured(argv, cwd=None):
+    """:func:`run_here` with stdout and stderr captured (usable in module-scoped fixtures, where pytest's
+    ``capsys`` is not), optionally in another working folder."""
+    out, err = io.StringIO(), io.StringIO()
+    old = os.getcwd()
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = run_here(argv)
+    finally:
+        os.chdir(old)
+    return Ran(code, out.getvalue(), err.getvalue())
+
+
+def wait_for_pause(proc, point):
+    """Read a child's stderr until the test hook says it stopped at ``point`` (``ripjax._testhook``);
+    returns what it printed before.  Fails with the child's output if it exited first."""
+    seen = []
+    while True:
+        line = proc.stderr.readline()
+        if not line:
+            out, err = proc.communicate()
+            raise AssertionError(f"the child exited ({proc.returncode}) before the pause at {point}: "
+                                 f"{''.join(seen)}{err}{out}")
+        if line.strip() == f"ripjax: paused at {point}":
+            return "".join(seen)
+        seen.append(line)
 
 
 @pytest.fixture
 def here(tmp_path, monkeypatch):
-    """A fresh working folder, without the persistent compilation cache."""
-    monkeypatch.setenv("RIPJAX_CACHE_DIR", "off")
+    """A fresh working folder."""
     monkeypatch.chdir(tmp_path)
     return tmp_path
 

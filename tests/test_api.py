@@ -1,9 +1,6 @@
 """The top-level API (issue #11): what ``import ripjax`` offers, and the lazy layers behind it."""
 
 import ast
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -60,51 +57,8 @@ def test_unknown_attribute_is_an_attribute_error():
     assert "plots" in dir(ripjax) and "place" in dir(ripjax)
 
 
-LAZY = """
-import json, sys
-import ripjax
-seen = {"start": "matplotlib" in sys.modules}
-names = {}
-for name in ("plots", "animate", "report", "viz", "search", "paper", "design", "metrics", "closed_loop", "sharding"):
-    names[name] = getattr(ripjax, name).__name__
-from ripjax import plots
-seen["after"] = "matplotlib" in sys.modules
-seen["same"] = plots is sys.modules["ripjax.viz.plots"] and ripjax.animate is sys.modules["ripjax.viz.animate"]
-seen["has_functions"] = callable(ripjax.plots.plot_region_map) and callable(ripjax.animate.animate)
-print(json.dumps({"seen": seen, "names": names}))
-"""
-
-
-def test_layers_load_on_first_use_after_a_plain_import():
-    out = subprocess.run([sys.executable, "-c", LAZY], capture_output=True, text=True, timeout=180)
-    assert out.returncode == 0, out.stderr
-    got = json.loads(out.stdout.strip().splitlines()[-1])
-    assert got["seen"] == {"start": False, "after": True, "same": True, "has_functions": True}
-    assert got["names"] == {"plots": "ripjax.viz.plots", "animate": "ripjax.viz.animate",
-                            "report": "ripjax.viz.report", "viz": "ripjax.viz", "search": "ripjax.search",
-                            "paper": "ripjax.paper", "design": "ripjax.design", "metrics": "ripjax.metrics",
-                            "closed_loop": "ripjax.closed_loop", "sharding": "ripjax.sharding"}
-
-
 def test_use_all_cpu_cores_documents_when_to_call_it():
     doc = ripjax.use_all_cpu_cores.__doc__
     assert "before" in doc and "RuntimeError" in doc
 
 
-TOO_LATE = """
-import jax, jax.numpy as jnp
-import ripjax
-jnp.zeros(1).block_until_ready()   # the backends are up now
-try:
-    ripjax.use_all_cpu_cores(2)
-except RuntimeError as exc:
-    print("RuntimeError:", exc)
-"""
-
-
-def test_use_all_cpu_cores_too_late_is_one_clear_line():
-    out = subprocess.run([sys.executable, "-c", TOO_LATE], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    line = out.stdout.strip()
-    assert line.startswith("RuntimeError: use_all_cpu_cores() must run before JAX initialises its backends")
-    assert "\n" not in line

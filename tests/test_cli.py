@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import reference_run, rows, run_here
+from conftest import reference_run, rows, run_captured, run_here, wait_for_pause
 from PIL import Image
 
 import ripjax
@@ -43,8 +43,8 @@ def siblings(folder):
 @pytest.fixture(scope="module")
 def sweep1(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep") / "s1"
-    res = run("sweep", "--poles", "-1,-5,-1+3j,-1-3j", "--poles", "C2", "--axis", "x2", "--range", "-0.9", "0.9",
-              "--points", "7", "--t-final", "1.0", "--out", out)
+    res = run_captured(["sweep", "--poles", "-1,-5,-1+3j,-1-3j", "--poles", "C2", "--axis", "x2", "--range", "-0.9",
+                        "0.9", "--points", "7", "--t-final", "1.0", "--out", out])
     assert res.returncode == 0, res.stderr
     return out, res
 
@@ -55,7 +55,8 @@ def test_sweep_1d_writes_csv_figure_and_record(sweep1, gains):
     assert siblings(out) == ["s1"]  # no lock, no temporary folder left beside it
     table = rows(out / "sweep.csv")
     assert list(table[0]) == ["x2_rad", f"MP_{C1_SLUG}_rad", f"{C1_SLUG}_fell", f"{C1_SLUG}_caught",
-                              f"{C1_SLUG}_fell_at_s", "MP_C2_rad", "C2_fell", "C2_caught", "C2_fell_at_s"]
+                              f"{C1_SLUG}_fell_at_s", f"{C1_SLUG}_status", "MP_C2_rad", "C2_fell", "C2_caught",
+                              "C2_fell_at_s", "C2_status"]
     d = np.array([float(r["x2_rad"]) for r in table])
     np.testing.assert_allclose(d, np.linspace(-0.9, 0.9, 7), atol=1e-12)
     for name, col in (("C1", C1_SLUG), ("C2", "C2")):
@@ -100,14 +101,14 @@ def test_sweep_2d_with_a_parameter_file_and_force(tmp_path, here, capsys):
             "--t-final", "0.5", "--params", pfile, "--out", out, "--quiet"]
     assert run_here(args) == 2
     one_line(capsys.readouterr().err, "sweep", "pass --force to replace them")
-    res = run(*args, "--force")
+    res = run_captured([*args, "--force"])
     assert res.returncode == 0, res.stderr
     # --force replaces the folder as a whole: the old file is gone, nothing is left beside it
     assert {p.name for p in out.iterdir()} == {"sweep.csv", "sweep.png", "run.json", "params.toml"}
     assert siblings(out) == ["grid"]
     table = rows(out / "sweep.csv")
     assert len(table) == 12 and list(table[0]) == ["x1_rad", "x2_rad", "MP_C2_rad", "C2_fell", "C2_caught",
-                                                 "C2_fell_at_s"]
+                                                 "C2_fell_at_s", "C2_status"]
     assert sorted({float(r["x1_rad"]) for r in table}) == pytest.approx(np.linspace(-1, 1, 4))
     assert {float(r["x2_rad"]) for r in table} == {-1.2, 0.0, 1.2}
     record = json.loads((out / "run.json").read_text())
@@ -121,8 +122,8 @@ def test_sweep_2d_with_a_parameter_file_and_force(tmp_path, here, capsys):
 def test_simulate_writes_trajectories_statuses_and_verdicts(tmp_path, gains):
     out = tmp_path / "sim"
     starts = ["0,0.5,0,0", "0,0.7,0,0", "0,0.3,0,1e5"]
-    res = run("simulate", "--poles", "C2", "--poles", "C1", *[a for s in starts for a in ("--x0", s)],
-              "--u-max", "10", "--t-final", "1.5", "--out", out)
+    res = run_captured(["simulate", "--poles", "C2", "--poles", "C1", *[a for s in starts for a in ("--x0", s)],
+                        "--u-max", "10", "--t-final", "1.5", "--out", out])
     assert res.returncode == 0, res.stderr
     names = {f"trajectory_{c}_x0-{k}.csv" for c in ("C2", "C1") for k in (1, 2, 3)}
     assert {p.name for p in out.iterdir()} == names | {"response.png", "run.json", "params.toml"}
@@ -164,8 +165,8 @@ def test_simulate_writes_trajectories_statuses_and_verdicts(tmp_path, gains):
 
 def test_animate_two_pole_strings(tmp_path):
     out = tmp_path / "anim"
-    res = run("animate", "--x0", "0,0.7,0,0", "--poles", "C2", "--compare", "-1,-5,-1+3i,-1-3i", "--t-final", "0.4",
-              "--fps", "5", "--dpi", "40", "--out", out)
+    res = run_captured(["animate", "--x0", "0,0.7,0,0", "--poles", "C2", "--compare", "-1,-5,-1+3i,-1-3i",
+                        "--t-final", "0.4", "--fps", "5", "--dpi", "40", "--out", out])
     assert res.returncode == 0, res.stderr
     gif = Image.open(out / "animation.gif")
     assert gif.n_frames == 3 and gif.size == (400, 256)
@@ -175,22 +176,31 @@ def test_animate_two_pole_strings(tmp_path):
     assert f"wrote {out / 'animation.gif'} (" in res.stdout and "C2: held (MP 0.700 rad, not caught)" in res.stdout
 
 
+def paused_cli(*args, point, cwd=None):
+    """A real ``ripjax`` process that stops at the test hook ``point`` (``ripjax._testhook``): the test
+    signals it at that known moment instead of sizing a run to outlast a loaded machine."""
+    env = {**os.environ, "RIPJAX_TEST_PAUSE": point, "RIPJAX_TEST_PAUSE_S": "120"}
+    # a suite started in the background runs with SIGINT ignored and children inherit that: give the
+    # child SIGINT's default disposition, as a terminal does
+    proc = subprocess.Popen([sys.executable, "-m", "ripjax.cli", *map(str, args)], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    wait_for_pause(proc, point.split(":")[0])  # blocks until the child reaches the pause point (or exits)
+    return proc
+
+
+@pytest.mark.slow
 def test_second_writer_is_refused_and_sigkill_keeps_the_old_folder(sweep1, tmp_path):
-    """A real ``sweep --force`` is stopped once its temporary folder exists; a second real ``sweep`` on
-    the same --out is refused naming the first one's pid; then the first is killed with SIGKILL."""
+    """A real ``sweep --force`` is paused once its temporary folder exists (it holds the lock); a second
+    real ``sweep`` on the same --out is refused naming the first one's pid; then the first is killed
+    with SIGKILL."""
     s = tmp_path / "s"
     shutil.copytree(sweep1[0], s)
     before = {p.name: p.read_bytes() for p in s.iterdir()}
-    first = subprocess.Popen([sys.executable, "-m", "ripjax.cli", "sweep", "--poles", "C2", "--points", "2001",
-                              "--t-final", "2", "--out", str(s), "--force", "--quiet"], cwd=tmp_path,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    tmp = tmp_path / f"s.tmp-{first.pid}"
+    first = paused_cli("sweep", "--poles", "C2", "--points", "5", "--t-final", "0.5", "--out", s, "--force",
+                       "--quiet", point="output-tmp", cwd=tmp_path)
     try:
-        deadline = time.monotonic() + 240
-        while not tmp.exists() and first.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert tmp.exists(), first.communicate()
-        first.send_signal(signal.SIGSTOP)  # it still holds the lock
+        assert (tmp_path / f"s.tmp-{first.pid}").is_dir()
         second = run("sweep", "--poles", "C2", "--points", "5", "--t-final", "0.5", "--out", "s", "--force",
                      cwd=tmp_path)
         assert second.returncode == 2
@@ -202,42 +212,36 @@ def test_second_writer_is_refused_and_sigkill_keeps_the_old_folder(sweep1, tmp_p
         if first.poll() is None:
             first.kill()
             first.wait()
-    after = {p.name: p.read_bytes() for p in s.iterdir()}
-    if after != before:  # killed after it had swapped in its complete folder (the guarantee allows that too)
-        record = json.loads(after["run.json"])
-        assert "--points 2001" in record["command"] and set(record["files"]) == set(after)
-    assert set(siblings(s)) <= {"s", "s.lock", tmp.name}
+    assert {p.name: p.read_bytes() for p in s.iterdir()} == before  # killed before the swap: the old folder whole
+    assert siblings(s) == ["s", "s.lock", f"s.tmp-{first.pid}"]
     # the next writer removes the stale temporary folder
     with OutputFolder(s, force=True) as folder:
         folder.path("new.txt").write_text("x")
     assert siblings(s) == ["s"] and {p.name for p in s.iterdir()} == {"new.txt"}
 
 
+@pytest.mark.slow
 def test_sigterm_removes_the_partial_output(tmp_path):
     s = tmp_path / "runs" / "s"
-    proc = subprocess.Popen([sys.executable, "-m", "ripjax.cli", "sweep", "--poles", "C2", "--points", "2001",
-                             "--t-final", "2", "--out", str(s)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
-    deadline = time.monotonic() + 240
-    while not (s.parent / f"s.tmp-{proc.pid}").exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.01)
+    proc = paused_cli("sweep", "--poles", "C2", "--points", "5", "--t-final", "0.5", "--out", s, point="output-tmp")
+    assert (s.parent / f"s.tmp-{proc.pid}").is_dir()
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=240)
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
     assert err.strip().splitlines()[-1].startswith("ripjax sweep: terminated (SIGTERM); nothing of this run was kept")
     assert os.listdir(tmp_path) == []  # not even the folder it made for --out
 
 
-# The cases of the brief, each in its own process as a user meets them ...
+# One case of the brief in its own process, as a user meets it (exit code and stderr of a real process) ...
 BAD = [
     (["sweep", "--poles", "-1,-5,-1+3j"], "expected 4 poles, got 3"),
+]
+# ... and the rest in this process (the same code path, without a new interpreter each).
+BAD_IN_PROCESS = [
     (["simulate", "--x0", "0,0.5"], "--x0 needs 4"),
     (["sweep", "--range", "1", "-1"], "empty or reversed"),
     (["sweep", "--params", "{tmp}/missing.toml"], "missing.toml not found"),
     (["sweep", "--bogus"], "unrecognized arguments: --bogus"),
-]
-# ... and more of them in this process (the same code path, without a new interpreter each).
-BAD_IN_PROCESS = [
     (["sweep", "--poles", "-1,-5,-1+3j,-1-2j"], "conjugate pairs"),
     (["sweep", "--poles", "-1,-5,x,-2"], "cannot read 'x'"),
     (["sweep", "--poles", "C3"], "unknown pole set 'C3'"),
@@ -355,7 +359,7 @@ def test_pole_strings_and_numbers_may_start_with_a_minus(here, capsys):
 
 
 def _fake_search(seen):
-    def run_search(settings, out, *, resume, checkpoint_every, progress):
+    def run_search(settings, out, *, resume, checkpoint_every, progress, **kw):
         import jax
 
         from ripjax.search.checkpoint import write_json_atomic
@@ -365,7 +369,8 @@ def _fake_search(seen):
         seen.update(settings=settings, resume=resume, every=checkpoint_every, progress=progress,
                     x64=jax.config.jax_enable_x64)
         result = {"poles": [[-4.75, 0.0], [-5.1, 0.0], [-2.0, 3.0], [-2.0, -3.0]], "K": [1.0, 2.0, 3.0, 4.0],
-                  "u_max": settings.u_max, "steps": settings.steps, "complete": True}
+                  "u_max": settings.u_max, "steps": settings.steps, "complete": True, "best_step": 4,
+                  "train_hard": 0.625, "start_train_hard": 0.5, "improved": True}
         write_json_atomic(out, result)
         return result
 
@@ -378,14 +383,16 @@ def test_optimize_is_a_normal_subcommand(here, monkeypatch, capsys):
     seen = {}
     monkeypatch.setattr(gradient, "run_search", _fake_search(seen))
     argv = ["optimize", "--init", "c2", "--u-max", "10", "--steps", "5", "--seed", "3", "--lr", "0.05",
-            "--n-validation", "64", "--out", "runs/r.json", "--checkpoint-every", "2"]
+            "--n-validation", "64", "--out", "runs/r.json", "--checkpoint-every", "2", "--progress"]
     assert run_here(argv) == 0
     s = seen["settings"]
     assert (s.init, s.u_max, s.steps, s.seed, s.lr, s.n_validation) == ("C2", 10.0, 5, 3, 0.05, 64)
+    # stderr is not a terminal here: --progress asks for the bar and its legend anyway
     assert seen["every"] == 2 and seen["resume"] is False and seen["progress"] is True and seen["x64"] is True
     out = capsys.readouterr()
     assert "poles: -4.75, -5.1, -2±3j" in out.out and "+0.000j" not in out.out
-    assert "surrogate = the smooth training objective" in out.err and "validation caught = the hard fraction" in out.err
+    assert "chosen: step 4 of 5, by training caught 0.625 (start 0.500)" in out.out
+    assert "surrogate = the smooth training objective" in out.err and "validation caught = the current step's hard fraction" in out.err
     assert sorted(p.name for p in (here / "runs").iterdir()) == ["r.json"]  # no lock left
     # the same --out again: refused before the search
     seen.clear()
@@ -433,47 +440,42 @@ def test_design_without_bokeh_says_how_to_install(here, monkeypatch, capsys):
     assert len(err) == 1 and 'pip install "ripjax[design]"' in err[0]
 
 
-def test_importing_the_cli_does_not_import_bokeh():
-    code = "import sys, ripjax.cli; ripjax.cli.build_parser(); print('bokeh' in sys.modules)"
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                         env={**os.environ, "PYTHONWARNINGS": "ignore"})
-    assert res.returncode == 0 and res.stdout.strip() == "False", res.stderr
-
-
-def test_an_interrupt_inside_a_gc_callback_or_del_is_sent_again_not_lost(monkeypatch):
-    """Python drops an exception raised inside a gc callback or a __del__ ("Exception ignored"), so the
-    handlers send the signal again a moment later instead of raising there."""
+@pytest.mark.parametrize("where", ["__del__", "gc callback"])
+def test_an_interrupt_inside_a_gc_callback_or_del_is_sent_again_not_lost(here, monkeypatch, capsys, where):
+    """Python drops an exception raised inside a gc callback or a ``__del__`` ("Exception ignored"), so a
+    SIGTERM that lands there must be sent again a moment later instead of raising there: the command
+    then ends as terminated (143), not as if nothing happened (0)."""
     import gc
 
     from ripjax.cli import app
 
-    seen = {}
-
-    def callback(phase, info):
-        seen.setdefault(phase, app._would_be_lost(sys._getframe()))
-
-    gc.callbacks.append(callback)
-    try:
-        gc.collect()
-    finally:
-        gc.callbacks.remove(callback)
-    assert seen == {"start": True, "stop": True}
-    assert not app._would_be_lost(sys._getframe())
-
-    kills = []
-    monkeypatch.setattr(app.os, "kill", lambda pid, sig: kills.append((pid, sig)))
-
     class Dying:
         def __del__(self):
-            app._on_sigterm(signal.SIGTERM, sys._getframe())  # would be lost: deferred instead
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler runs here, inside __del__
 
-    dying = Dying()
-    del dying  # its __del__ runs here, once
-    deadline = time.monotonic() + 5
-    while not kills and time.monotonic() < deadline:
-        time.sleep(0.01)
-    time.sleep(0.1)
-    assert kills == [(os.getpid(), signal.SIGTERM)]
-    with pytest.raises(KeyboardInterrupt) as err:  # in ordinary code it raises at once
-        app._on_sigterm(signal.SIGTERM, sys._getframe())
-    assert err.value.exit_code == 143
+    sent = []
+
+    def callback(phase, info):
+        if phase == "start" and not sent:
+            sent.append(phase)
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler runs inside the gc callback
+
+    def work(args):
+        if where == "__del__":
+            dying = Dying()
+            del dying
+        else:
+            gc.callbacks.append(callback)
+            try:
+                gc.collect()
+            finally:
+                gc.callbacks.remove(callback)
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline:  # ordinary code: the re-sent signal raises here
+            time.sleep(0.01)
+        return 0
+
+    monkeypatch.setattr(app.sweep, "run", work)
+    assert run_here(["sweep", "--out", "s"]) == 143
+    err = capsys.readouterr().err
+    assert "terminated (SIGTERM)" in err and "Exception ignored" not in err

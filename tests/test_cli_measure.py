@@ -1,20 +1,19 @@
 """``ripjax measure`` and the new ``ripjax optimize`` options (issue #9): outputs and one-line errors."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_captured
 
 import ripjax
 from ripjax.search.problem import measures
 
 
-def cli(*args):
-    return subprocess.run([sys.executable, "-m", "ripjax.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
+def cli(*args, cwd=None):
+    """The command in this process (the outputs are the subject, not the process)."""
+    return run_captured(list(args), cwd=cwd)
 
 
 def test_measure_writes_what_the_library_measures(tmp_path, gains):
@@ -73,10 +72,8 @@ def test_optimize_with_a_pole_string_init_and_a_params_file(tmp_path):
 
 def test_optimized_sets_are_found_outside_the_checkout(tmp_path):
     """The optimised sets ship with the package: optimized:caught works from any folder."""
-    res = subprocess.run([sys.executable, "-m", "ripjax.cli", "measure", "--poles", "optimized:caught",
-                          "--n-validation", "16", "--reach-resolution", "0.5", "--t-final", "0.5",
-                          "--out", tmp_path / "m", "--quiet"],
-                         capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    res = cli("measure", "--poles", "optimized:caught", "--n-validation", "16", "--reach-resolution", "0.5",
+              "--t-final", "0.5", "--out", tmp_path / "m", "--quiet", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     data = json.loads((tmp_path / "m" / "measures.json").read_text())
     shipped = json.loads((Path(ripjax.__file__).parent / "data" / "optimized_poles.json").read_text())["caught"]

@@ -1,32 +1,47 @@
-"""``ripjax reproduce`` end to end, as a user runs it (subprocess): the tables and figures, the record
-beside them (run.json, params.toml, PNG metadata) and a short summary on the terminal."""
+"""``ripjax reproduce`` end to end, as a user runs it, in this process on the suite's one reproduction
+(``conftest.shared_reproduction``; test_paper checks its numbers): the tables and figures, the record
+beside them (run.json, params.toml, PNG metadata), a short summary on the terminal, and that the command
+asks the library for exactly the paper's settings."""
 
 import csv
 import json
-import os
-import subprocess
-import sys
 
 import pytest
+from conftest import run_captured, run_here, shared_reproduction
 from PIL import Image
 
 import ripjax
+import ripjax.paper.reproduce as paper_reproduce
+
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("reproduction")]
 
 FIGURES = ("fig11_mp_arm.png", "fig12_response_arm.png", "fig13_mp_pendulum.png", "fig14_response_pendulum.png")
 TABLES = ("experiment1_mp.csv", "experiment2_mp.csv", "linearization_check.csv", "paper_vs_ripjax.md", "summary.json")
 
 
-def run(*args, timeout=600, **kw):
-    return subprocess.run([sys.executable, "-m", "ripjax.cli", *args], capture_output=True, text=True,
-                          timeout=timeout, **kw)
-
-
 @pytest.fixture(scope="module")
 def repro(tmp_path_factory):
+    rep, steps = shared_reproduction()
+    calls = []
+
+    def compute(**kw):  # the shared result, once the command asked for the paper's own settings
+        calls.append(kw)
+        for msg in steps:
+            kw["progress"](msg)
+        return rep
+
     out = tmp_path_factory.mktemp("repro") / "paper"
-    res = run("reproduce", "--out", str(out), env={**os.environ, "COLUMNS": "80"})
+    mp = pytest.MonkeyPatch()
+    mp.setattr(paper_reproduce, "compute_reproduction", compute)
+    mp.setenv("COLUMNS", "80")
+    try:
+        res = run_captured(["reproduce", "--out", out])
+    finally:
+        mp.undo()
     assert res.returncode == 0, res.stderr
-    return out, res
+    assert len(calls) == 1 and {k: v for k, v in calls[0].items() if k != "progress"} == \
+        {"params": ripjax.PAPER_PARAMS, "dt": 1e-3, "t_final": 5.0}
+    return out, res.stdout
 
 
 def test_writes_tables_and_figures(repro):
@@ -64,23 +79,23 @@ def test_records_the_run_like_the_other_commands(repro):
 
 
 def test_prints_a_short_summary(repro):
-    out, res = repro
-    lines = res.stdout.strip().splitlines()
+    out, stdout = repro
+    lines = stdout.strip().splitlines()
     assert 3 <= len(lines) <= 10 and max(map(len, lines)) <= 80
-    assert "|---" not in res.stdout and "| claim |" not in res.stdout  # the table stays in the file
+    assert "|---" not in stdout and "| claim |" not in stdout  # the table stays in the file
     assert lines[0] == "linearisation: 23/24 printed numbers match (mismatch: A[4,1])"
     assert any(line.startswith("experiment 2 (pendulum starts): C1 held 11/21, C2 held 17/21") for line in lines)
     assert lines[-1] == f"wrote 11 files to {out}"
-    assert f"{out}/paper_vs_ripjax.md" in res.stdout
+    assert f"{out}/paper_vs_ripjax.md" in stdout
 
 
-def test_refuses_to_overwrite_without_force(repro):
+def test_refuses_to_overwrite_without_force(repro, capsys):
     out, _ = repro
-    res = run("reproduce", "--out", str(out), "--quiet")
-    assert res.returncode == 2
-    assert "--force" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert run_here(["reproduce", "--out", out, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--force" in err and len(err.strip().splitlines()) == 1
 
 
-def test_version_and_help():
-    res = run("reproduce", "--help")
-    assert res.returncode == 0 and "example" in res.stdout
+def test_help(capsys):
+    assert run_here(["reproduce", "--help"]) == 0
+    assert "example" in capsys.readouterr().out

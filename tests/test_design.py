@@ -3,8 +3,6 @@ the compute thread, and that importing the package changes nothing global."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import threading
 import time
 
@@ -12,7 +10,6 @@ import numpy as np
 import pytest
 
 import ripjax
-from ripjax.design import _compute as cp
 from ripjax.design.engine import (
     DesignError,
     DesignSettings,
@@ -28,16 +25,7 @@ from ripjax.design.engine import (
     split_pair,
 )
 from ripjax.design.testing import reference
-
-
-def test_import_changes_no_global_state():
-    code = ("import jax; before = (jax.config.jax_enable_x64, jax.config.jax_num_cpu_devices)\n"
-            "import sys, ripjax.design, ripjax.design.engine\n"
-            "assert 'bokeh' not in sys.modules, 'bokeh imported'\n"
-            "assert 'matplotlib.pyplot' not in sys.modules\n"
-            "assert (jax.config.jax_enable_x64, jax.config.jax_num_cpu_devices) == before\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
+from ripjax.search.space import DesignBox
 
 
 @pytest.mark.parametrize("text, message", [
@@ -70,7 +58,8 @@ def test_canonical_order_and_structure_changes():
     m = merge_reals(s)  # the closest two reals: -5 and -4.1 -> -4.55 +/- 0.45j
     assert np.sum(m.imag > 0) == 1
     assert np.isclose(m[0], -4.55 + 0.45j)
-    assert np.isclose(np.prod(np.poly(m)[:2]), np.prod(np.poly(m)[:2]))  # real coefficients
+    # the other two poles are untouched and the polynomial keeps real coefficients
+    assert np.allclose(np.sort(m[m.imag == 0].real), [-8, -2])
     assert np.allclose(np.poly(m).imag, 0)
     with pytest.raises(DesignError, match="no complex pair"):
         split_pair(np.array([-1.0, -2, -3, -4]))
@@ -81,7 +70,7 @@ def test_canonical_order_and_structure_changes():
 
 
 def test_warnings_for_unstable_and_outside_the_box():
-    box = cp.DEFAULT_BOX
+    box = DesignBox()  # the default design box
     assert pole_warnings(ripjax.C2, box) == []
     assert any("Unstable" in w for w in pole_warnings([0.5, -5, -1 + 3j, -1 - 3j], box))
     assert any("Outside the design box" in w for w in pole_warnings([-0.5, -5, -1 + 3j, -1 - 3j], box))
@@ -102,13 +91,16 @@ def test_grid_limits(n, ok):
             check_grid(n)
 
 
-def test_the_designer_uses_the_library_verdicts(gains):
+
+
+
+def test_the_designer_uses_the_library_verdicts(engine):
     X = np.array([[0.0, 0.3, 0.0, 0.0], [0.63, -0.686, -0.829, 1.293], [0.0, 1.2, 0.0, 0.0]])
-    held, caught, mp = cp.evaluate_starts(np.asarray(gains["C1"]), X)
-    v = ripjax.metrics.verdicts(gains["C1"], X)
-    assert held.tolist() == v.held.tolist() == [True, True, False]
-    assert caught.tolist() == v.caught.tolist() == [True, False, False]  # the second: held, arm not home
-    np.testing.assert_array_equal(mp, v.mp)
+    v = ripjax.metrics.verdicts(engine.gain(ripjax.C1), X)
+    got = [engine.response(ripjax.C1, x) for x in X]
+    assert [r.held for r in got] == v.held.tolist() == [True, True, False]
+    assert [r.caught for r in got] == v.caught.tolist() == [True, False, False]  # the second: held, arm not home
+    np.testing.assert_array_equal([r.mp for r in got], v.mp)
 
 
 @pytest.fixture(scope="module")

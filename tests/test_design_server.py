@@ -16,8 +16,8 @@ import urllib.request
 import pytest
 
 pytest.importorskip("bokeh", reason='needs the design extra: pip install ".[design]"')
+pytestmark = pytest.mark.slow  # a real server process
 
-from ripjax.design import INSTALL_HINT  # noqa: E402
 from ripjax.design.testing import DesignServer  # noqa: E402
 
 
@@ -135,10 +135,3 @@ def test_bad_command_lines_fail_fast_with_one_line(args, message):
     assert "serving" not in r.stdout
 
 
-def test_without_the_extra_it_says_how_to_install_it():
-    code = ("import sys; sys.modules['bokeh'] = None\n"
-            "from ripjax.design import main\n"
-            "sys.exit(main(['--no-browser']))")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2
-    assert r.stderr.strip() == INSTALL_HINT

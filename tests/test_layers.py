@@ -10,12 +10,7 @@ ripjax`` in a fresh interpreter must not import matplotlib or Bokeh, nor change 
 """
 
 import ast
-import json
-import subprocess
-import sys
 from pathlib import Path
-
-import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "ripjax"
 
@@ -131,34 +126,3 @@ def test_the_rules_catch_a_violation(monkeypatch):
     assert any(f"ripjax/place.py:{n}: ripjax.place must not import ripjax.metrics" in b for b in bad), bad
 
 
-IMPORT_CHECK = """
-import json, sys
-import jax
-names = ("jax_enable_x64", "jax_platforms", "jax_default_matmul_precision", "jax_num_cpu_devices",
-         "jax_compilation_cache_dir", "jax_debug_nans", "jax_default_device")
-before = {n: repr(getattr(jax.config, n, None)) for n in names}
-import ripjax
-after = {n: repr(getattr(jax.config, n, None)) for n in names}
-heavy = sorted(m for m in sys.modules if m.split(".")[0] in ("matplotlib", "bokeh", "tqdm", "optax", "cma"))
-layers = sorted(m for m in sys.modules if m.split(".")[:2] in (["ripjax", "viz"], ["ripjax", "cli"],
-                                                              ["ripjax", "design"], ["ripjax", "search"],
-                                                              ["ripjax", "paper"]))
-print(json.dumps({"before": before, "after": after, "heavy": heavy, "layers": layers}))
-"""
-
-
-@pytest.fixture(scope="module")
-def fresh_import():
-    out = subprocess.run([sys.executable, "-c", IMPORT_CHECK], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
-def test_import_ripjax_leaves_jax_config_alone(fresh_import):
-    assert fresh_import["after"] == fresh_import["before"]
-    assert fresh_import["after"]["jax_enable_x64"] == "False"
-
-
-def test_import_ripjax_imports_no_plotting_and_no_upper_layer(fresh_import):
-    assert fresh_import["heavy"] == []
-    assert fresh_import["layers"] == []

@@ -22,13 +22,16 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import ripjax
 from ripjax.search import space
 from ripjax.search.gradient import SearchSettings, make_value_and_grad
 from ripjax.search.problem import sobol_states
 
-N, N_TRAIN, T_FINAL = 64, 64, 1.0
+pytestmark = pytest.mark.slow  # two processes and a coordinator
+
+N, N_TRAIN, T_FINAL = 64, 64, 0.5  # the wiring horizon of the suite (conftest.WIRING_T)
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "multiprocess.py"
 
 

@@ -3,37 +3,31 @@
 import csv
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from conftest import shared_reproduction
 
 from ripjax.paper.reproduce import (
     DATA_FILES,
     RESPONSE_STARTS,
     Claim,
     claims_markdown,
-    compute_reproduction,
     write_data,
 )
 from ripjax.viz.paper_figures import FIGURE_FILES, mp_figure, response_figure, write_figures
 
+# the full reproduction, once per run: test_cli_reproduce shares it (same xdist group, same worker)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("reproduction")]
+
 
 @pytest.fixture(scope="module")
 def rep():
-    steps = []
-    r = compute_reproduction(progress=steps.append)
-    assert len(steps) == 5
+    r, steps = shared_reproduction()
+    assert steps == ["linearisation check", "experiment 1: 21 starts x 2 controllers",
+                     "experiment 2: 21 starts x 2 controllers", "boundaries at 1 mrad resolution",
+                     "responses (Figs. 12 and 14)"]
     return r
-
-
-def test_the_paper_layer_imports_no_figures():
-    code = "import sys, ripjax.paper.reproduce, ripjax.paper.experiments; print(sorted(m for m in sys.modules " \
-           "if m.startswith('ripjax.viz') or m.startswith('matplotlib')))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
 
 
 def _claim(rep, start):

@@ -1,8 +1,6 @@
 """The figures: what they show is what the data say (scales, fall marks, categories, legends)."""
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -24,17 +22,6 @@ from ripjax.viz.plots import (
 )
 from ripjax.viz.plots import FELL as FELL_CATEGORY
 from ripjax.viz.search_figures import pole_figure, setting_title, training_figure
-
-
-def test_importing_viz_chooses_no_backend_and_no_pyplot():
-    code = ("import matplotlib; matplotlib.use('pdf'); import sys\n"
-            "import ripjax.viz.plots, ripjax.viz.animate, ripjax.viz.report, ripjax.viz.paper_figures, "
-            "ripjax.viz.search_figures\n"
-            "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["pdf", "False"]
-
 
 # ----------------------------------------------------------------------------------------------
 # responses

@@ -6,24 +6,7 @@ import json
 import subprocess
 import sys
 
-CODE = """
-import jax
-import ripjax
-assert not jax.config.jax_enable_x64, "importing ripjax changed jax_enable_x64"
-A, B, _, _ = ripjax.linearize()
-K = ripjax.place(A, B, ripjax.C2)
-mp = ripjax.max_pendulum_angle(K, [[0.0, 0.5, 0.0, 0.0], [0.0, 0.95, 0.0, 0.0]])
-assert mp.dtype == jax.numpy.float32, mp.dtype
-assert abs(float(mp[0]) - 0.5) < 1e-5 and float(mp[1]) >= 3.14159, mp
-print("ok")
-"""
-
-
-def test_float32_by_default_and_import_has_no_side_effect():
-    out = subprocess.run([sys.executable, "-c", CODE], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().endswith("ok")
-
+import pytest
 
 FLOAT64_IN_FLOAT32 = """
 import json, warnings
@@ -31,7 +14,9 @@ import jax, jax.numpy as jnp, numpy as np
 import ripjax
 from ripjax.linearize import linearize_float64
 from ripjax.place import placement_error
-assert not jax.config.jax_enable_x64
+assert not jax.config.jax_enable_x64, "importing ripjax changed jax_enable_x64"
+A, B, _, _ = ripjax.linearize()
+mp = ripjax.max_pendulum_angle(ripjax.place(A, B, ripjax.C2), [[0.0, 0.5, 0.0, 0.0], [0.0, 0.95, 0.0, 0.0]])
 P = ripjax.to_statespace()
 poles = np.array([-1.0, -1.0, -5.0, -50.0])  # issue #11: 1.6e-3 eigenvalue error in float32
 K = ripjax.place(P.A, P.B, poles)
@@ -52,14 +37,27 @@ print(json.dumps({
     "traced_true_error": placement_error(P.A, P.B, np.asarray(K32, np.float64), poles),
     "warnings": [str(w.message) for w in caught],
     "lqr_dtype": str(Kl.dtype), "lqr_stable": bool(np.all(El.real < 0)),
+    "mp_dtype": str(mp.dtype), "mp": [float(v) for v in mp],
 }))
 """
 
 
-def test_float64_input_gives_float64_results_under_float32_jax():
+@pytest.fixture(scope="module")
+def float32_run():
+    """One fresh float32 interpreter for every check of this file."""
     out = subprocess.run([sys.executable, "-c", FLOAT64_IN_FLOAT32], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    r = json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_float32_by_default_and_import_has_no_side_effect(float32_run):
+    r = float32_run
+    assert r["mp_dtype"] == "float32"
+    assert abs(r["mp"][0] - 0.5) < 1e-5 and r["mp"][1] >= 3.14159
+
+
+def test_float64_input_gives_float64_results_under_float32_jax(float32_run):
+    r = float32_run
     assert r["P_dtype"] == "float64" and r["P_is_float64_closed_form"]
     assert 0 < r["float32_linearize_differs"] < 1e-4  # linearize() itself follows JAX: float32
     # concrete: computed in NumPy float64 whatever JAX's precision

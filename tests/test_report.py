@@ -146,7 +146,11 @@ def test_region_categories_of_the_report_match_verdicts():
 
     m = controller_measures({"C2": C2}, PAPER_PARAMS, limits=(None,), resolution=0.5, n_box=4,
                             region_points=(5, 4))["C2"]
-    _, _, x0 = report_module._plane_states(report_module.REGION_PLANE, 5, 4)
+    # the grid as the report describes it (REGION_PLANE: x axis, y axis and their ranges; rows are y)
+    ax_x, ax_y, xr, yr = report_module.REGION_PLANE
+    gx, gy = np.meshgrid(np.linspace(*xr, 5), np.linspace(*yr, 4))
+    x0 = np.zeros((20, 4))
+    x0[:, int(ax_x[1]) - 1], x0[:, int(ax_y[1]) - 1] = gx.ravel(), gy.ravel()
     v = verdicts(np.asarray(m["K"]), x0)
     cat = m["by_limit"]["none"]["regions"]
     assert cat.shape == (4, 5)
@@ -198,6 +202,7 @@ def test_check_reproduction_dir(tmp_path, repro):
         check_reproduction_dir(old)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(find_chromium() is None, reason="no Chromium on PATH (apt-get install -y chromium)")
 def test_report_fits_1000_and_1400_px_windows(page, tmp_path):
     """Screenshots in headless Chromium; kept in $RIPJAX_SCREENSHOTS if set (else a temporary folder)."""

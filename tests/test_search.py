@@ -1,11 +1,13 @@
 """The optimiser: determinism, checkpoint + resume, bad input (library and CLI), baselines."""
 
 import json
+import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from conftest import run_captured, wait_for_pause
 
 from ripjax.cli.optimize import parse_u_max
 from ripjax.search.baselines import run_baseline
@@ -89,8 +91,7 @@ def test_baselines_run_within_budget(tmp_path):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "ripjax.cli", "optimize", *args], capture_output=True, text=True,
-                          timeout=600)
+    return run_captured(["optimize", *args])
 
 
 @pytest.mark.parametrize("args,match", [(["--init", "C7"], "--init must be C1, C2, random or four poles"),
@@ -113,37 +114,31 @@ def test_cli_refuses_foreign_checkpoint(tmp_path):
     assert res.returncode == 2 and "--resume" in res.stderr
 
 
+@pytest.mark.slow
 def test_cli_ctrl_c_then_resume_loses_nothing(tmp_path):
-    """Interrupt a real `ripjax optimize` run with SIGINT, then finish it with --resume."""
+    """Interrupt a real `ripjax optimize` run with SIGINT right after its third checkpoint (the test hook
+    of ``ripjax._testhook`` pauses it there), then finish it with --resume: every step exactly once (the
+    library's resume is compared bit for bit with an uninterrupted run above)."""
     import signal
-    import time
 
     out = tmp_path / "run.json"
-    args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "40", "--n-train", "16", "--n-validation", "64",
-            "--eval-every", "5", "--out", str(out), "--quiet", "--float32"]
+    args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "6", "--n-train", "16", "--n-validation", "64",
+            "--eval-every", "2", "--t-final", "0.5", "--quiet", "--float32"]
     # a suite started in the background (`cmd &` in a script) runs with SIGINT ignored and its children
-    # inherit that (ripjax, like Python, then leaves Ctrl-C ignored, as a background job should): the child
-    # exited 0 after SIGINT with nothing on stderr.  Give it the default disposition, as a terminal does.
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    ckpt = checkpoint_path(out)
-    deadline = time.time() + 300
-    step = 0
-    while time.time() < deadline and proc.poll() is None:
-        if ckpt.exists():
-            step = read_checkpoint(ckpt)["step"]
-            if step >= 3:
-                break
-        time.sleep(0.2)
-    assert proc.poll() is None and step >= 3, "the run did not start checkpointing"
+    # inherit that (ripjax, like Python, then leaves Ctrl-C ignored, as a background job should): give the
+    # child the default disposition, as a terminal does.
+    env = {**os.environ, "RIPJAX_TEST_PAUSE": "checkpoint:3", "RIPJAX_TEST_PAUSE_S": "120"}
+    proc = subprocess.Popen(args + ["--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    wait_for_pause(proc, "checkpoint")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    interrupted = read_checkpoint(ckpt)
-    assert 3 <= interrupted["step"] < 40 and not out.exists()
-    done = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=600)
+    ckpt = checkpoint_path(out)
+    assert read_checkpoint(ckpt)["step"] == 3 and not out.exists()
+    done = subprocess.run(args + ["--out", str(out), "--resume"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     result = json.loads(out.read_text())
-    assert result["steps"] == 40 and result["complete"]
+    assert result["steps"] == 6 and result["complete"]
     steps = [h["step"] for h in result["history"]]
-    assert steps == list(range(41))  # every step exactly once: nothing lost, nothing repeated
+    assert steps == list(range(7))  # every step exactly once: nothing lost, nothing repeated

@@ -27,6 +27,7 @@ from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
+from .. import _testhook
 from .options import CLIError
 
 __all__ = ["WriteError", "check_out_folder", "check_out_parent", "make_parents", "remove_empty", "FileLock",
@@ -336,6 +337,7 @@ class OutputFolder:
             self._recover_siblings()
             check_out_folder(self.display, self.force)
             os.mkdir(self.tmp)
+            _testhook.pause("output-tmp")
         except BaseException as exc:
             self._abort()
             if isinstance(exc, OSError) and not isinstance(exc, WriteError):
