@@ -244,6 +244,55 @@ def _load_optimized(path: Path) -> dict:
     return {f"optimized:{name}": load_optimized(name, path) for name in data}
 
 
+_RECORDED_COLUMNS = [
+    ("objective", "objective"), ("method", "method"), ("held", "held"), ("caught", "caught"),
+    ("x2 reach held / caught [rad]", ("reach_x2_held", "reach_x2_caught")),
+    ("rig: caught mean / worst plant", ("robust_measures.caught_mean", "robust_measures.caught_worst")),
+    ("budget", ("steps", "evaluations", "evals", "training.budget_s")), ("validation states", "n_validation"),
+    ("command", "command"),
+]
+"""The columns of the "as recorded by the optimiser" table: (header, key or keys) of an entry, where
+``a.b`` is key ``b`` of the dictionary ``a``."""
+
+
+def _entry_value(entry: dict, key: str):
+    v = entry
+    for part in key.split("."):
+        v = v.get(part) if isinstance(v, dict) else None
+    return v
+
+
+def _recorded_cell(entry: dict, keys) -> str:
+    def fmt(v):
+        if v is None:
+            return None
+        return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+    if isinstance(keys, str):
+        v = fmt(_entry_value(entry, keys))
+        return "—" if v is None else v
+    if keys[0] == "steps":  # the budget: steps, evaluations, or seconds
+        for k, unit in (("steps", "steps"), ("evaluations", "evaluations"), ("evals", "evaluations"),
+                        ("training.budget_s", "s")):
+            v = _entry_value(entry, k)
+            if isinstance(v, int | float) and not isinstance(v, bool):
+                return f"{v:g} {unit}"
+        return "—"
+    vals = [fmt(_entry_value(entry, k)) for k in keys]
+    return "—" if all(v is None for v in vals) else " / ".join(v or "—" for v in vals)
+
+
+def _recorded_table(entries: dict) -> _Html:
+    """What the optimiser wrote beside each set, one row per set (the numbers it measured then, on its
+    own sample; the tables above re-measure every set the same way)."""
+    rows = []
+    for name, e in entries.items():
+        cells = [_recorded_cell(e, keys) for _, keys in _RECORDED_COLUMNS]
+        *short, command = cells
+        rows.append([_Html(f"<b>{html.escape(name)}</b>"), *short, (command, "cmd")])
+    return _table(["pole set", *(h for h, _ in _RECORDED_COLUMNS)], rows, cls="recorded")
+
+
 def _recorded(entry: dict) -> str:
     """The optimiser's own scalar numbers of an entry (its ``measures`` included), as text."""
     flat = {k: v for k, v in entry.items() if k not in ("poles", "K", "u_max", "theta")}
@@ -307,8 +356,72 @@ def _pole_sets_table(sets: dict, measures: dict) -> _Html:
     return _table(["pole set", "closed-loop poles", "optimised for", "gain K (u = −K x)"], rows)
 
 
+def plot_mp_panels(angles, mp: dict, caught: dict, *, title: str = "", reference: str = "C2", ncols: int = 2):
+    """MP against the start, one small panel per pole set, so that curves which coincide (MP = |x2(0)|
+    for every held pendulum start) are still told apart: each panel shades where its set caught
+    (green), held only (orange) and fell (grey), names its held and caught intervals, and shows
+    ``reference`` (C2) in grey behind it."""
+    from .plots import _OUTCOME_COLORS, CAUGHT, FELL, HELD_NOT_CAUGHT, new_figure
+
+    from ..metrics import FAIL_ANGLE, held_interval
+
+    v = np.asarray(angles, dtype=float)
+    names = list(mp)
+    n = len(names)
+    ncols = min(ncols, n)
+    nrows = -(-n // ncols)
+    fig = new_figure((4.9 * ncols, 2.8 * nrows + 0.7))
+    axes = np.asarray(fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)).ravel()
+    half = np.diff(v).min() / 2 if v.size > 1 else 0.5
+    for ax, name in zip(axes, names, strict=False):
+        m = np.asarray(mp[name], dtype=float)
+        held = m < FAIL_ANGLE
+        ok = np.asarray(caught[name], dtype=bool) & held
+        for mask, key in ((ok, CAUGHT), (held & ~ok, HELD_NOT_CAUGHT), (~held, FELL)):
+            for a, b in _runs(mask):
+                ax.axvspan(v[a] - half, v[b - 1] + half, color=_OUTCOME_COLORS[key], alpha=0.45, lw=0)
+        if reference in mp and name != reference:
+            r = np.asarray(mp[reference], dtype=float)
+            ax.plot(v, np.where(r < FAIL_ANGLE, r, np.nan), color="0.55", lw=1.0, ls="--")
+        ax.plot(v, np.where(held, m, np.nan), color="black", lw=1.6)
+        iv, ivc = held_interval(v, held), held_interval(v, ok)
+        text = ("falls near 0" if iv is None else "held everywhere" if held.all() else
+                f"held [{iv[0]:.2f}, {iv[1]:.2f}]")
+        text += "" if ivc is None else f", caught [{ivc[0]:.2f}, {ivc[1]:.2f}]"
+        ax.set_title(f"{name}\n{text}", fontsize=10)
+        ax.axhline(FAIL_ANGLE, color="0.3", lw=0.8, ls=":")
+        ax.set_ylim(0, 1.15 * FAIL_ANGLE)
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=9)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    for ax in axes[(nrows - 1) * ncols:]:
+        ax.set_xlabel("x2(0) [rad]", fontsize=9)
+    for ax in axes[::ncols]:
+        ax.set_ylabel("MP [rad]", fontsize=9)
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles = [Line2D([], [], color="black", lw=1.6, label="MP of the held starts"),
+               Line2D([], [], color="0.55", lw=1.0, ls="--", label=f"{reference}, for comparison"),
+               Line2D([], [], color="0.3", lw=0.8, ls=":", label="MP = π (fell)"),
+               *(Patch(color=_OUTCOME_COLORS[k], alpha=0.45, label=t) for k, t in
+                 ((CAUGHT, "caught"), (HELD_NOT_CAUGHT, "held, not caught"), (FELL, "fell")))]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=9, frameon=False)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    return fig
+
+
+def _runs(mask):
+    """``[(start, stop)]`` of the runs of True in ``mask``."""
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    d = np.diff(m.astype(int))
+    return list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0], strict=True))
+
+
 def _optimized_figures(sets: dict, measures: dict, limits) -> tuple:
-    from .plots import plot_mp_lines, plot_region_maps
+    from .plots import plot_region_maps
 
     ax_x, ax_y, xr, yr = REGION_PLANE
     regions, sweeps = [], []
@@ -317,16 +430,17 @@ def _optimized_figures(sets: dict, measures: dict, limits) -> tuple:
         any_r = next(iter(measures.values()))["by_limit"][key]["regions"]
         xs, ys = np.linspace(*xr, any_r.shape[1]), np.linspace(*yr, any_r.shape[0])
         panels = {n: (m["by_limit"][key]["regions"], sets[n]["poles"]) for n, m in measures.items()}
-        fig = plot_region_maps(xs, ys, panels, ax_x, ax_y,
+        # two panels a row at the page's width (about 1000 px): the text at its drawn size, not shrunk
+        fig = plot_region_maps(xs, ys, panels, ax_x, ax_y, ncols=min(2, len(panels)),
                                title=f"Outcome over the ({ax_x}(0), {ax_y}(0)) plane, arm at rest, "
                                      f"{_limit_text(u_max)}")
         regions.append(_figure(_fig_png(fig), f"Caught / held / fell over the initial pendulum angle and rate, "
                                              f"{_limit_text(u_max)}: C1, C2 and the optimised pole sets"))
-        fig = plot_mp_lines(SWEEP_ANGLES, {n: m["by_limit"][key]["sweep"] for n, m in measures.items()}, "x2",
-                            caught={n: m["by_limit"][key]["sweep_caught"] for n, m in measures.items()},
-                            title=f"MP vs initial pendulum angle, {_limit_text(u_max)}")
-        sweeps.append(_figure(_fig_png(fig), f"MP (eq. 27) against the initial pendulum angle, {_limit_text(u_max)}; "
-                                            "strips: caught / held / fell per controller"))
+        fig = plot_mp_panels(SWEEP_ANGLES, {n: m["by_limit"][key]["sweep"] for n, m in measures.items()},
+                             {n: m["by_limit"][key]["sweep_caught"] for n, m in measures.items()},
+                             title=f"MP vs initial pendulum angle x2(0), {_limit_text(u_max)}")
+        sweeps.append(_figure(_fig_png(fig), f"MP (eq. 27) against the initial pendulum angle, {_limit_text(u_max)}: "
+                                            "one panel per pole set (C2 in grey behind each), shaded by outcome"))
     return "".join(regions), "".join(sweeps)
 
 
@@ -352,8 +466,7 @@ def _optimized_section(opt_path, explicit: bool, params: Params, *, resolution: 
     sets.update(entries)
     measures = controller_measures({n: e["poles"] for n, e in sets.items()}, params, resolution=resolution,
                                    n_box=n_box, region_points=region_points, t_final=t_final, dt=dt, step=step)
-    recorded = [f"<li><b>{html.escape(n)}</b>: {html.escape(_recorded(e))}</li>" for n, e in entries.items()
-                if _recorded(e)]
+    recorded = _recorded_table(entries) if entries else ""
     step("region maps and MP figures")
     region_figs, sweep_figs = _optimized_figures(sets, measures, LIMITS)
     box = ", ".join(f"{a} ∈ [{lo:.3g}, {hi:.3g}]" for a, lo, hi in
@@ -362,13 +475,15 @@ def _optimized_section(opt_path, explicit: bool, params: Params, *, resolution: 
     return _template("optimized.html").substitute(
         source=source, t_final=f"{t_final:g}", dt=f"{dt:g}",
         pole_sets_table=_pole_sets_table(sets, measures),
-        recorded=("<p>As recorded by the optimiser:</p><ul>" + "".join(recorded) + "</ul>") if recorded else "",
+        recorded=("<h3>As recorded by the optimiser</h3><p class='legend'>What the optimiser measured on its own "
+                  "sample when it made each set (the tables below measure every set again, the same way).</p>"
+                  f"<div class='scroll'>{recorded}</div>") if recorded else "",
         measure_tables=_measure_tables(measures, LIMITS), n_box=n_box, box=html.escape(box),
         resolution=f"{resolution:g}", x1_max="3.14",
         region_note=html.escape(f"Each panel: a {region_points[0]} × {region_points[1]} grid of starts over "
                                 f"{ax_x}(0) ∈ [{xr[0]:.3g}, {xr[1]:.3g}] rad and "
                                 f"{ax_y}(0) ∈ [{yr[0]:.3g}, {yr[1]:.3g}] "
-                                "rad/s with x1(0) = x3(0) = 0; green: caught, orange: held but not settled at t_f, "
+                                "rad/s with x1(0) = x3(0) = 0; green: caught, orange: held but not caught (not home at t_f), "
                                 "grey: fell."),
         region_figures=region_figs, sweep_figures=sweep_figs)
 
