@@ -139,3 +139,13 @@ def test_an_xdist_worker_ignores_execnets_late_sigint_once_its_session_is_over()
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGINT, before)
+
+
+def test_the_designers_pole_box_uses_the_compact_form_the_cli_prints():
+    pytest = __import__("pytest")
+    pytest.importorskip("bokeh")
+    import ripjax
+    from ripjax.design.app import pole_text
+
+    assert pole_text(ripjax.C2) == ripjax.format_poles(ripjax.C2, compact=True) == "-5, -4.1, -5±3j"
+    assert np.allclose(np.sort_complex(ripjax.parse_poles(pole_text(ripjax.C1))), np.sort_complex(ripjax.C1))
