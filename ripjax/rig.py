@@ -51,19 +51,117 @@ from .model import accelerations, model_constants
 from .params import PAPER_PARAMS, Params
 
 __all__ = ["RigProfile", "DEFAULT_RIG", "load_rig", "sample_plants", "quantise", "rig_verdicts", "rig_simulate",
-           "rig_measures", "rig_sensitivity", "rig_trace", "RigTrace", "TOLERANT_FIELDS"]
+           "rig_measures", "rig_sensitivity", "rig_trace", "RigTrace", "TOLERANT_FIELDS", "check_rig", "RIG_LIMITS"]
 
 TOLERANT_FIELDS = ("m", "r", "L", "Je", "Be", "Km", "Kf")
 """The plant parameters drawn within the tolerance (``g`` is exact)."""
 
 
+RIG_LIMITS = {
+    "Ts": (1e-6, 1.0),
+    "counts_per_rev": (1, 2**40),
+    "omega_c": (1e-3, 1e6),
+    "u_max": (1e-3, 1e4),
+    "tolerance": (0.0, 1.0),
+}
+"""What a rig can be (:func:`check_rig`): ``Ts`` in [1 us, 1 s]; ``counts_per_rev`` a whole number in
+[1, 2**40] (2**40 is far beyond any encoder, and keeps the resolution ``2 pi / counts_per_rev`` a normal
+float32 number); ``omega_c`` in [1e-3, 1e6] rad/s; ``u_max`` in [1 mV, 10 kV] or ``inf`` (no limit);
+``tolerance`` in [0, 1)."""
+
+
+def _show(v) -> str:
+    """``v`` for a message, never longer than a line (a 5000-digit integer included)."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10**30:
+        return f"an integer of {len(str(abs(v))) if abs(v) < 10**4000 else 'over 4000'} digits"
+    from .errors import quoted
+
+    return quoted(v)
+
+
+def _show_keys(keys) -> str:
+    """Unknown keys for a message: the first five, quoted and cut, and how many more."""
+    from .errors import quoted
+
+    keys = list(keys)
+    more = f" and {len(keys) - 5} more" if len(keys) > 5 else ""
+    return ", ".join(quoted(k, 40) for k in keys[:5]) + more
+
+
 def _number(name, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, numbers.Real | np.generic):
-        raise InputError(f"rig {name} must be a number, got {v!r}")
-    v = float(v)
+    if isinstance(v, bool) or not isinstance(v, numbers.Real | np.generic) or np.iscomplexobj(v):
+        raise InputError(f"rig {name} must be a number, got {_show(v)}")
+    try:
+        v = float(v)
+    except (OverflowError, ValueError):
+        return math.inf  # an integer beyond float range: out of every range below
     if math.isnan(v):
         raise InputError(f"rig {name} must be a number, got nan")
     return v
+
+
+def check_rig(values: dict) -> dict:
+    """The one rig-profile validator (:class:`RigProfile`, :func:`load_rig`, the CLI's ``--rig`` and the
+    designer all pass through it): ``values`` (any of the keys of :class:`RigProfile`) checked against
+    :data:`RIG_LIMITS` and returned as plain Python numbers; a one-line :class:`InputError` otherwise."""
+    out = dict(values)
+    unknown = [k for k in out if k not in _KEYS]
+    if unknown:
+        raise InputError(f"unknown rig key(s) {_show_keys(unknown)}; expected some of {', '.join(_KEYS)}")
+    lim = RIG_LIMITS
+    if "Ts" in out:
+        Ts = _number("Ts", out["Ts"])
+        lo, hi = lim["Ts"]
+        if not (math.isfinite(Ts) and Ts > 0):
+            raise InputError(f"rig Ts must be a positive finite sample period in s, got {_show(out['Ts'])}")
+        if not lo <= Ts <= hi:
+            raise InputError(f"rig Ts must be a sample period in [{lo:g}, {hi:g}] s, got {_show(out['Ts'])}")
+        out["Ts"] = Ts
+    if "counts_per_rev" in out:
+        c = out["counts_per_rev"]
+        lo, hi = lim["counts_per_rev"]
+        if isinstance(c, bool) or not isinstance(c, numbers.Real | np.generic) or np.iscomplexobj(c):
+            raise InputError(f"rig counts_per_rev must be a whole number >= 1, got {_show(c)}")
+        if isinstance(c, numbers.Integral):
+            c = int(c)
+        else:
+            f = float(c)
+            if not math.isfinite(f) or f != math.floor(f):
+                raise InputError(f"rig counts_per_rev must be a whole number >= 1, got {_show(c)}")
+            c = int(f)
+        if c < lo:
+            raise InputError(f"rig counts_per_rev must be a whole number >= 1, got {_show(out['counts_per_rev'])}")
+        if c > hi:
+            raise InputError(f"rig counts_per_rev must be at most 2**40 = {hi} counts per revolution, got "
+                             f"{_show(out['counts_per_rev'])}")
+        out["counts_per_rev"] = c
+    if "omega_c" in out:
+        w = _number("omega_c", out["omega_c"])
+        lo, hi = lim["omega_c"]
+        if not (math.isfinite(w) and w > 0):
+            raise InputError(f"rig omega_c must be a positive finite cut-off in rad/s, got {_show(out['omega_c'])}")
+        if not lo <= w <= hi:
+            raise InputError(f"rig omega_c must be a cut-off in [{lo:g}, {hi:g}] rad/s, got {_show(out['omega_c'])}")
+        out["omega_c"] = w
+    if "u_max" in out:
+        u = _number("u_max", out["u_max"])
+        lo, hi = lim["u_max"]
+        if u <= 0:
+            raise InputError(f"rig u_max must be a positive voltage limit in V (inf: none), got {_show(out['u_max'])}")
+        if u != math.inf and not lo <= u <= hi:
+            raise InputError(f"rig u_max must be a voltage limit in [{lo:g}, {hi:g}] V (inf: none), got "
+                             f"{_show(out['u_max'])}")
+        out["u_max"] = u
+    if "delay" in out:
+        if not isinstance(out["delay"], bool | np.bool_):
+            raise InputError(f"rig delay must be true or false, got {_show(out['delay'])}")
+        out["delay"] = bool(out["delay"])
+    if "tolerance" in out:
+        tol = _number("tolerance", out["tolerance"])
+        if not 0 <= tol < 1:
+            raise InputError(f"rig tolerance must be a fraction in [0, 1), got {_show(out['tolerance'])}")
+        out["tolerance"] = tol
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,28 +177,7 @@ class RigProfile:
     tolerance: float = 0.10
 
     def __post_init__(self):
-        Ts = _number("Ts", self.Ts)
-        if not math.isfinite(Ts) or Ts <= 0:
-            raise InputError(f"rig Ts must be a positive finite sample period in s, got {self.Ts!r}")
-        c = self.counts_per_rev
-        if isinstance(c, bool) or not isinstance(c, numbers.Real | np.generic) or float(c) != math.floor(float(c)) \
-                or not math.isfinite(float(c)):
-            raise InputError(f"rig counts_per_rev must be a whole number >= 1, got {c!r}")
-        if c < 1:
-            raise InputError(f"rig counts_per_rev must be a whole number >= 1, got {c!r}")
-        w = _number("omega_c", self.omega_c)
-        if not math.isfinite(w) or w <= 0:
-            raise InputError(f"rig omega_c must be a positive finite cut-off in rad/s, got {self.omega_c!r}")
-        u = _number("u_max", self.u_max)
-        if u <= 0:
-            raise InputError(f"rig u_max must be a positive voltage limit in V (inf: none), got {self.u_max!r}")
-        if not isinstance(self.delay, bool | np.bool_):
-            raise InputError(f"rig delay must be true or false, got {self.delay!r}")
-        tol = _number("tolerance", self.tolerance)
-        if not 0 <= tol < 1:
-            raise InputError(f"rig tolerance must be a fraction in [0, 1), got {self.tolerance!r}")
-        for name, v in (("Ts", Ts), ("counts_per_rev", int(c)), ("omega_c", w), ("u_max", u),
-                        ("delay", bool(self.delay)), ("tolerance", tol)):
+        for name, v in check_rig(dataclasses.asdict(self)).items():
             object.__setattr__(self, name, v)
 
     @property
@@ -143,20 +220,30 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as _toml
 
 
+MAX_RIG_FILE_BYTES = 1 << 20
+"""The largest rig profile file read (1 MiB)."""
+
+
 def load_rig(path) -> RigProfile:
     """A :class:`RigProfile` from a TOML file (any of its keys; the rest default); one-line InputError."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"rig profile {p} not found or not a file")
     try:
-        data = _toml.loads(p.read_text(encoding="utf-8"))
+        with open(p, "rb") as fh:
+            raw = fh.read(MAX_RIG_FILE_BYTES + 1)
+        data = None if len(raw) > MAX_RIG_FILE_BYTES else _toml.loads(raw.decode("utf-8"))
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read rig profile {p}: {exc}") from None
     except _toml.TOMLDecodeError as exc:
-        raise InputError(f"rig profile {p} is not valid TOML: {str(exc).splitlines()[0]}") from None
+        raise InputError(f"rig profile {p} is not valid TOML: {str(exc).splitlines()[0][:200]}") from None
+    except (ValueError, RecursionError) as exc:  # e.g. an integer of more than 4300 digits
+        raise InputError(f"rig profile {p} cannot be read: {str(exc).splitlines()[0][:200]}") from None
+    if data is None:
+        raise InputError(f"rig profile {p} is larger than {MAX_RIG_FILE_BYTES // 1024} KiB; a profile is a few lines")
     unknown = [k for k in data if k not in _KEYS]
     if unknown:
-        raise InputError(f"rig profile {p}: unknown key(s) {', '.join(map(repr, unknown))}; expected some of "
+        raise InputError(f"rig profile {p}: unknown key(s) {_show_keys(unknown)}; expected some of "
                          f"{', '.join(_KEYS)}")
     try:
         return RigProfile(**data)
