@@ -93,12 +93,14 @@ nav:
   - Reproduction: reproduction.md
   - Pole search: search.md
   - A real rig: rig.md
+  - The full model and presets: furuta.md
   - CLI: cli.md
   - python-control interop: interop.md
   - Designer: design.md
   - Benchmarks: benchmarks.md
   - Multi-host / cluster: cluster.md
   - Architecture: architecture.md
+  - Tests: testing.md
   - API reference:
       - Overview: api/index.md
       - Core: api/core.md
