@@ -108,7 +108,9 @@ def test_report_shows_the_measured_numbers(page, optimized):
     names = ("C1", "C2", "optimized:unsaturated", "optimized:caught_u_max_10")
     for name in names:
         assert f"<b>{name}</b>" in section
-    assert "-3, -2.5, -4±2j" in section and "validation_fraction = 0.61" in section and "caught = 0.6" in section
+    # the optimiser's record is a table (issue 23.10): its validation_fraction and caught in their columns
+    recorded = section.split("<table class='recorded'>")[1].split("</table>")[0]
+    assert "-3, -2.5, -4±2j" in section and "<td>0.610</td>" in recorded and "<td>0.600</td>" in recorded
     from ripjax.place import C1, C2
     from ripjax.poles import load_optimized
 
@@ -184,7 +186,7 @@ def test_report_reads_a_single_ripjax_optimize_result(tmp_path, repro):
                                   "measures": {"fraction": 0.53125, "reach_x2": 0.9008}}))
     page = build_report(tmp_path / "r", reproduction_dir=repro, optimized_path=single, **SMALL)
     section = page.read_text().split("<h2>Optimised poles</h2>")[1]
-    assert "<b>optimized</b>" in section and "measures.fraction = 0.5312" in section and "theta" not in section
+    assert "<b>optimized</b>" in section and "<td>0.531</td>" in section and "theta" not in section
 
 
 def test_check_reproduction_dir(tmp_path, repro):

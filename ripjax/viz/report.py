@@ -244,15 +244,18 @@ def _load_optimized(path: Path) -> dict:
     return {f"optimized:{name}": load_optimized(name, path) for name in data}
 
 
+_HELD = ["held", "measures.held", "fraction", "measures.fraction", "validation_fraction"]
+_CAUGHT = ["caught", "measures.caught", "settled", "measures.settled"]
 _RECORDED_COLUMNS = [
-    ("objective", "objective"), ("method", "method"), ("held", "held"), ("caught", "caught"),
-    ("x2 reach held / caught [rad]", ("reach_x2_held", "reach_x2_caught")),
-    ("rig: caught mean / worst plant", ("robust_measures.caught_mean", "robust_measures.caught_worst")),
-    ("budget", ("steps", "evaluations", "evals", "training.budget_s")), ("validation states", "n_validation"),
-    ("command", "command"),
+    ("objective", ["objective"]), ("method", ["method"]), ("held", _HELD), ("caught", _CAUGHT),
+    ("x2 reach held / caught [rad]", (["reach_x2_held", "measures.reach_x2_held", "reach_x2", "measures.reach_x2"],
+                                      ["reach_x2_caught", "measures.reach_x2_caught"])),
+    ("rig: caught mean / worst plant", (["robust_measures.caught_mean"], ["robust_measures.caught_worst"])),
+    ("budget", "budget"), ("validation states", ["n_validation", "measures.n_validation"]),
+    ("command", ["command"]),
 ]
-"""The columns of the "as recorded by the optimiser" table: (header, key or keys) of an entry, where
-``a.b`` is key ``b`` of the dictionary ``a``."""
+"""The columns of the "as recorded by the optimiser" table: (header, the keys to try in turn, or a pair
+of such lists shown as ``a / b``) of an entry; ``a.b`` is key ``b`` of the dictionary ``a``."""
 
 
 def _entry_value(entry: dict, key: str):
@@ -268,17 +271,20 @@ def _recorded_cell(entry: dict, keys) -> str:
             return None
         return f"{v:.3f}" if isinstance(v, float) else str(v)
 
-    if isinstance(keys, str):
-        v = fmt(_entry_value(entry, keys))
-        return "—" if v is None else v
-    if keys[0] == "steps":  # the budget: steps, evaluations, or seconds
+    def first(alternatives):
+        return next((fmt(v) for v in (_entry_value(entry, k) for k in alternatives) if v is not None), None)
+
+    if keys == "budget":  # steps, evaluations, or seconds
         for k, unit in (("steps", "steps"), ("evaluations", "evaluations"), ("evals", "evaluations"),
                         ("training.budget_s", "s")):
             v = _entry_value(entry, k)
             if isinstance(v, int | float) and not isinstance(v, bool):
                 return f"{v:g} {unit}"
         return "—"
-    vals = [fmt(_entry_value(entry, k)) for k in keys]
+    if isinstance(keys, list):
+        v = first(keys)
+        return "—" if v is None else v
+    vals = [first(k) for k in keys]
     return "—" if all(v is None for v in vals) else " / ".join(v or "—" for v in vals)
 
 
