@@ -27,7 +27,14 @@ Rig profile files (TOML) hold any of the keys of :class:`RigProfile` at the top 
     omega_c = 50.0        # derivative filter cut-off [rad/s]
     u_max = 10.0          # voltage limit [V]
     delay = false         # one sample of computation delay
-    tolerance = 0.10      # plant parameter tolerance (fraction)
+    tolerance = 0.10      # plant parameter tolerance (fraction), or a table with per-parameter values:
+
+    [tolerance]
+    default = 0.10        # every parameter not named below
+    Be = 0.5              # friction and damping need far wider ranges than +-10 %
+
+Rig profiles ship for the presets (``load_rig("srv02-rotpen")``, ``--rig qube-servo-2``, see
+:func:`rig_names`): each file gives its sources.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+from importlib import resources
 from pathlib import Path
 from typing import NamedTuple
 
@@ -48,13 +56,52 @@ from .closed_loop import FREEZE_ANGLE, HELD, OutcomeReduction, make_loop, scan_s
 from .errors import InputError
 from .metrics import DEFAULT_SETTLE, SettleTolerance, Verdicts, settled_mask, verdicts
 from .model import accelerations, model_constants
-from .params import PAPER_PARAMS, Params
+from .params import FURUTA_KEYS, PAPER_PARAMS, Params, model_keys
 
 __all__ = ["RigProfile", "DEFAULT_RIG", "load_rig", "sample_plants", "quantise", "rig_verdicts", "rig_simulate",
            "rig_measures", "rig_sensitivity", "rig_trace", "RigTrace", "TOLERANT_FIELDS", "check_rig", "RIG_LIMITS"]
 
 TOLERANT_FIELDS = ("m", "r", "L", "Je", "Be", "Km", "Kf")
-"""The plant parameters drawn within the tolerance (``g`` is exact)."""
+"""The plant parameters drawn within the tolerance (``g`` is exact) under the paper's model; the full model
+adds ``Bp``, ``tau_c_arm``, ``tau_c_pend`` and ``u_deadband`` (:func:`tolerant_fields`)."""
+
+RIGS_DIR = Path(str(resources.files("ripjax") / "data" / "rigs"))
+"""Where the shipped rig profiles of the presets live (``<name>.toml``)."""
+
+
+def tolerant_fields(model: str = "paper") -> tuple:
+    """The parameters :func:`sample_plants` draws for ``model`` (all but ``g``)."""
+    return tuple(k for k in model_keys(model) if k != "g")
+
+
+def rig_names() -> list:
+    """The names of the shipped rig profiles (``--rig NAME``; ``default`` is :data:`DEFAULT_RIG`)."""
+    return sorted(p.stem for p in RIGS_DIR.glob("*.toml"))
+
+
+def _tolerance_table(value) -> tuple:
+    """``(default, ((name, tol), ...))`` from a number or a ``{"default": ..., name: tol}`` table."""
+    if not isinstance(value, dict):
+        tol = _number("tolerance", value)
+        if not 0 <= tol < 1:
+            raise InputError(f"rig tolerance must be a fraction in [0, 1), got {_show(value)}")
+        return tol, ()
+    known = set(FURUTA_KEYS) - {"g"}
+    unknown = [k for k in value if k != "default" and k not in known]
+    if unknown:
+        raise InputError(f"rig tolerance: unknown parameter(s) {_show_keys(unknown)}; expected default "
+                         f"or some of {', '.join(sorted(known, key=FURUTA_KEYS.index))}")
+    pairs = []
+    for k, v in value.items():
+        tol = _number(f"tolerance.{k}", v)
+        if not 0 <= tol < 1:
+            raise InputError(f"rig tolerance.{k} must be a fraction in [0, 1), got {_show(v)}")
+        pairs.append((k, tol))
+    default = dict(pairs).pop("default", DEFAULT_TOLERANCE)
+    return default, tuple(sorted((k, t) for k, t in pairs if k != "default"))
+
+
+DEFAULT_TOLERANCE = 0.10
 
 
 RIG_LIMITS = {
@@ -105,7 +152,7 @@ def check_rig(values: dict) -> dict:
     designer all pass through it): ``values`` (any of the keys of :class:`RigProfile`) checked against
     :data:`RIG_LIMITS` and returned as plain Python numbers; a one-line :class:`InputError` otherwise."""
     out = dict(values)
-    unknown = [k for k in out if k not in _KEYS]
+    unknown = [k for k in out if k not in _KEYS and k != "tolerances"]
     if unknown:
         raise InputError(f"unknown rig key(s) {_show_keys(unknown)}; expected some of {', '.join(_KEYS)}")
     lim = RIG_LIMITS
@@ -156,11 +203,17 @@ def check_rig(values: dict) -> dict:
         if not isinstance(out["delay"], bool | np.bool_):
             raise InputError(f"rig delay must be true or false, got {_show(out['delay'])}")
         out["delay"] = bool(out["delay"])
-    if "tolerance" in out:
-        tol = _number("tolerance", out["tolerance"])
-        if not 0 <= tol < 1:
-            raise InputError(f"rig tolerance must be a fraction in [0, 1), got {_show(out['tolerance'])}")
-        out["tolerance"] = tol
+    if "tolerance" in out:  # one fraction, or a {"default": ..., name: ...} table (split into the two fields)
+        default, per = _tolerance_table(out["tolerance"])
+        out["tolerance"] = default
+        if per:
+            out["tolerances"] = tuple(sorted({**dict(out.get("tolerances") or ()), **dict(per)}.items()))
+    if out.get("tolerances"):
+        try:
+            table = dict(out["tolerances"])
+        except (TypeError, ValueError):
+            raise InputError(f"rig tolerances must be (name, fraction) pairs, got {_show(out['tolerances'])}") from None
+        out["tolerances"] = _tolerance_table({k: v for k, v in table.items() if k != "default"})[1]
     return out
 
 
@@ -175,6 +228,9 @@ class RigProfile:
     u_max: float = 10.0
     delay: bool = False
     tolerance: float = 0.10
+    tolerances: tuple = ()
+    """Per-parameter tolerances ``((name, fraction), ...)`` over the scalar ``tolerance`` (which is the
+    default); a ``{"default": ..., name: ...}`` mapping given as ``tolerance`` is split into the two."""
 
     def __post_init__(self):
         for name, v in check_rig(dataclasses.asdict(self)).items():
@@ -206,11 +262,23 @@ class RigProfile:
             raise InputError(f"unknown rig key(s) {sorted(unknown)}; expected some of {_KEYS}")
         return dataclasses.replace(self, **changes)
 
+    def tolerance_of(self, name: str) -> float:
+        """The tolerance of parameter ``name``: its own, else the default ``tolerance``."""
+        return dict(self.tolerances).get(name, self.tolerance)
+
+    def tolerance_map(self) -> dict:
+        """``{"default": tolerance, name: tolerance, ...}`` (what :func:`sample_plants` takes)."""
+        return {"default": self.tolerance, **dict(self.tolerances)}
+
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        d.pop("tolerances")
+        if self.tolerances:  # the profile file's [tolerance] table
+            d["tolerance"] = self.tolerance_map()
+        return d
 
 
-_KEYS = [f.name for f in dataclasses.fields(RigProfile)]
+_KEYS = [f.name for f in dataclasses.fields(RigProfile) if f.name != "tolerances"]
 DEFAULT_RIG = RigProfile()
 """The rig of issue #12: 1 ms sampling, 2048 counts/rev, 50 rad/s filter, 10 V, no delay, 10 % tolerance."""
 
@@ -225,8 +293,14 @@ MAX_RIG_FILE_BYTES = 1 << 20
 
 
 def load_rig(path) -> RigProfile:
-    """A :class:`RigProfile` from a TOML file (any of its keys; the rest default); one-line InputError."""
+    """A :class:`RigProfile` from a TOML file (any of its keys; the rest default), or a shipped profile by name
+    (:func:`rig_names`); one-line InputError."""
     p = Path(path)
+    if not p.exists() and not p.suffix and len(p.parts) == 1:
+        if p.name not in rig_names():
+            raise InputError(f"unknown rig profile {str(path)!r}; known: default, {', '.join(rig_names())} (or the "
+                             f"path of a TOML file)")
+        p = RIGS_DIR / f"{p.name}.toml"
     if not p.is_file():
         raise InputError(f"rig profile {p} not found or not a file")
     try:
@@ -251,27 +325,37 @@ def load_rig(path) -> RigProfile:
         raise InputError(f"rig profile {p}: {exc}") from None
 
 
-def sample_plants(M: int, tolerance: float = DEFAULT_RIG.tolerance, seed: int = 0,
-                  nominal: Params = PAPER_PARAMS) -> Params:
-    """``M`` plants, each of ``m, r, L, Je, Be, Km, Kf`` independently uniform in ``nominal * [1 - tol, 1 + tol]``
-    (``g`` exact): a batched :class:`Params` whose leaves have shape (M,) (float64 NumPy), reproducible by ``seed``."""
+def sample_plants(M: int, tolerance=DEFAULT_RIG.tolerance, seed: int = 0, nominal: Params = PAPER_PARAMS) -> Params:
+    """``M`` plants, each parameter of ``nominal``'s model but ``g`` independently uniform in
+    ``nominal * [1 - tol, 1 + tol]``: a batched :class:`Params` (same model) whose leaves have shape (M,)
+    (float64 NumPy), reproducible by ``seed``.  ``tolerance``: one fraction for all, or a mapping
+    ``{"default": tol, name: tol, ...}`` (:meth:`RigProfile.tolerance_map`).  Under the paper's model the
+    draws are those of before per-parameter tolerances (one (M, 7) uniform array)."""
     if isinstance(M, bool) or not isinstance(M, numbers.Integral) or M < 1:
         raise InputError(f"the number of plants M must be a whole number >= 1, got {M!r}")
-    tol = _number("tolerance", tolerance)
-    if not 0 <= tol < 1:
-        raise InputError(f"plant tolerance must be a fraction in [0, 1), got {tolerance!r}")
+    if isinstance(tolerance, RigProfile):
+        tolerance = tolerance.tolerance_map()
+    default, per = _tolerance_table(tolerance)
+    per = dict(per)
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
         raise InputError(f"seed must be a whole number, got {seed!r}")
+    if not isinstance(nominal, Params):
+        raise InputError(f"nominal must be a ripjax.Params, got {type(nominal).__name__}")
+    fields = tolerant_fields(nominal.model)
+    not_in_model = [k for k in per if k not in fields]
+    if not_in_model:
+        raise InputError(f"plant tolerance for {', '.join(map(repr, not_in_model))}: not a parameter of the "
+                         f"{nominal.model!r} model (its parameters: {', '.join(fields)})")
+    tols = np.array([per.get(k, default) for k in fields])
     rng = np.random.default_rng(int(seed))
-    factors = rng.uniform(1.0 - tol, 1.0 + tol, size=(int(M), len(TOLERANT_FIELDS)))
-    nom = nominal.to_dict()
+    factors = rng.uniform(1.0 - tols, 1.0 + tols, size=(int(M), len(fields)))
+    nom = {k: float(getattr(nominal, k)) for k in nominal.keys()}
     values = {k: np.full(int(M), nom[k]) for k in nom}
-    for j, k in enumerate(TOLERANT_FIELDS):
+    for j, k in enumerate(fields):
         values[k] = nom[k] * factors[:, j]
     for i in range(int(M)):  # each plant valid on its own (Params checks one plant of scalars)
-        Params(**{k: float(v[i]) for k, v in values.items()})
-    names = [f.name for f in dataclasses.fields(Params)]
-    return Params.tree_unflatten(None, [values[k] for k in names])
+        Params(**{k: float(v[i]) for k, v in values.items()}, model=nominal.model)
+    return Params.tree_unflatten(nominal.model, [values[k] for k in nominal.keys()])
 
 
 def quantise(x, q):
@@ -540,7 +624,7 @@ def rig_measures(K, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0
         raise InputError("rig_measures: params must be one nominal plant (a ripjax.Params of scalars), got "
                          f"{type(params).__name__}{' (a batch)' if isinstance(params, Params) else ''}")
     X = _default_states(n_states) if x0 is None else np.asarray(x0, dtype=np.float64)
-    plants = sample_plants(M, rig.tolerance, seed, nominal=params)
+    plants = sample_plants(M, rig.tolerance_map(), seed, nominal=params)
     per_plant = rig_verdicts(K, X, rig=rig, params=plants, t_final=t_final, dt=dt, settle=settle).caught
     frac = per_plant.reshape(M, -1).mean(axis=1)
     nominal = rig_verdicts(K, X, rig=rig, params=params, t_final=t_final, dt=dt, settle=settle).caught.mean()
@@ -571,20 +655,20 @@ def rig_sensitivity(K, rig: RigProfile = DEFAULT_RIG, *, n_states: int = 4096, x
     if not isinstance(params, Params):
         raise InputError(f"params must be a ripjax.Params (the nominal plant), got {type(params).__name__}")
     tol = rig.tolerance
-    nom = params.to_dict()
+    fields_ = tolerant_fields(params.model)
+    nom = {k: float(getattr(params, k)) for k in params.keys()}
     rows = [dict(nom)]
-    for k in TOLERANT_FIELDS:
-        for f in (1.0 - tol, 1.0 + tol):
+    for k in fields_:
+        for f in (1.0 - rig.tolerance_of(k), 1.0 + rig.tolerance_of(k)):
             rows.append({**nom, k: nom[k] * f})
     for r in rows:
-        Params(**r)  # each plant valid on its own
-    names = [f.name for f in dataclasses.fields(Params)]
-    plants = Params.tree_unflatten(None, [np.array([r[k] for r in rows]) for k in names])
+        Params(**r, model=params.model)  # each plant valid on its own
+    plants = Params.tree_unflatten(params.model, [np.array([r[k] for r in rows]) for k in params.keys()])
     caught = rig_verdicts(K, X, rig=rig, params=plants, t_final=t_final, dt=dt, settle=settle).caught
     frac = caught.reshape(len(rows), -1).mean(axis=1)
     nominal = float(frac[0])
     fields = {}
-    for j, k in enumerate(TOLERANT_FIELDS):
+    for j, k in enumerate(fields_):
         lo, hi = float(frac[1 + 2 * j]), float(frac[2 + 2 * j])
         fields[k] = {"low": lo, "high": hi, "drop": nominal - min(lo, hi)}
     ranking = sorted(fields, key=lambda k: -fields[k]["drop"])

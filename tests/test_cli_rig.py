@@ -162,7 +162,7 @@ BAD = [
     (["optimize", "--plants", "5"], "--plants needs --rig"),
     (["optimize", "--rig", "default", "--resume"], "--resume does not apply with --rig"),
     (["optimize", "--rig", "default", "--steps", "5"], "--steps is the budget of --method gradient"),
-    (["optimize", "--rig", "default", "--params", "{tmp}/unknown.toml"], "--params does not apply with --rig"),
+    (["optimize", "--rig", "default", "--params", "{tmp}/unknown.toml"], "unknown key(s) 'Ts'"),  # --params is read
     (["optimize", "--rig", "default", "--plant-seed", "0"], "--plant-seed 0 is the seed of the held-out plants"),
     (["optimize", "--rig", "default", "--init", "random"], "--init random does not apply with --rig"),
     (["optimize", "--rig", "{tmp}/odd_ts.toml"], "must be a whole multiple of --dt"),

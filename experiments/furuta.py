@@ -1,0 +1,271 @@
+"""The full rigid-body (Furuta) model against the paper's (issue #20): measure, re-optimise, compare.
+
+    python experiments/furuta.py [--quick] [--stage all|search|table|figure|agree]
+
+Stages (each writes whole files under ``results/furuta/``, temporary file then rename):
+
+* ``search``: CMA-ES (``ripjax.search.baselines.run_baseline`` and ``ripjax.search.robust.run_robust_cmaes``),
+  budgets in evaluations, on the full model: caught at Table 1 (no limit; 10 V), from the paper-model optimum
+  of the same setting; rig-robust at Table 1 (default rig), from ``optimized:rig_robust``; and on each preset
+  (``srv02-rotpen``, ``qube-servo-2``) with its own rig profile, from C2.  K is always placed on the nominal
+  plant's linearisation.  The results become the ``furuta_caught``, ``furuta_caught_u_max_10``,
+  ``furuta_rig_robust``, ``srv02_rotpen_rig_robust`` and ``qube_servo_2_rig_robust`` entries of
+  ``results/optimized_poles.json`` and its package copy ``ripjax/data/optimized_poles.json``.
+* ``table``: C1, C2 and every shipped ``optimized:`` set (the new ones included) under both models: held and
+  caught of the ideal loop (no limit; 10 V) on held-out Sobol states (seed 0) of the default box, and the
+  caught mean / worst plant on the default rig (held-out plants, seed 0).  ``furuta_table.md`` / ``.json``.
+* ``figure``: where in the (x2, x4) plane (x1 = x3 = 0) the two models' caught verdicts for C2 differ
+  (``c2_disagreement.png``).
+* ``agree``: float64 verdicts of the full model at Table 1 against the independent NumPy implementation
+  (``ripjax.search.verify.numpy_rk4_outcomes``: generic Euler-Lagrange form, ``numpy.linalg.solve``) on random
+  starts of the default box, for C2 and ``furuta_caught`` (target >= 99.5 %).  ``agreement.json``.
+
+float32 except ``agree`` (float64); all CPU cores.  ``--quick``: small sizes, for a smoke run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+from ripjax.sharding import use_all_cpu_cores
+
+use_all_cpu_cores()
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+import ripjax  # noqa: E402
+from ripjax.params import PAPER_PARAMS, load_params  # noqa: E402
+from ripjax.rig import DEFAULT_RIG, _default_states, load_rig, rig_measures, sample_plants  # noqa: E402
+from ripjax.search.space import poles_to_theta, theta_to_poles  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "results" / "furuta"
+FULL = PAPER_PARAMS.replace(model="furuta")
+SIZES = {  # full / quick
+    "n_train": (1024, 128), "evaluations": (97, 9), "rig_evaluations": (49, 9), "plants": (32, 4),
+    "rig_states": (96, 32), "n_validation": (4096, 256), "table_states": (4096, 256), "table_plants": (16, 4),
+    "table_rig_states": (1024, 128), "grid": (101, 21), "agree_states": (4096, 128),
+}
+PRESETS = {"srv02_rotpen_rig_robust": "srv02-rotpen", "qube_servo_2_rig_robust": "qube-servo-2"}
+
+
+def _write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _poles(entry):
+    return np.array([complex(*z) for z in entry["poles"]])
+
+
+def _K(poles, params=PAPER_PARAMS):
+    A, B, _, _ = ripjax.linearize(params)
+    return np.asarray(ripjax.place(A, B, poles), float)
+
+
+def _shipped() -> dict:
+    return json.loads((ROOT / "results" / "optimized_poles.json").read_text())
+
+
+def _size(args, key):
+    return SIZES[key][1 if args.quick else 0]
+
+
+def _machine() -> str:
+    return f"{platform.node()}, {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, jax {jax.__version__}"
+
+
+# ------------------------------------------------------------------------------------------------
+def stage_search(args) -> dict:
+    from ripjax.poles import format_poles
+    from ripjax.search.baselines import run_baseline
+    from ripjax.search.gradient import SearchSettings
+    from ripjax.search.robust import run_robust_cmaes
+
+    shipped, found = _shipped(), {}
+    for name, u_max, init in (("furuta_caught", None, "caught"), ("furuta_caught_u_max_10", 10.0, "caught_u_max_10")):
+        t0 = time.perf_counter()
+        s = SearchSettings(init=format_poles(_poles(shipped[init])), objective="caught", u_max=u_max, params=FULL,
+                           n_train=_size(args, "n_train"), n_validation=_size(args, "n_validation"))
+        r = run_baseline("cmaes", s, evaluations=_size(args, "evaluations"), popsize=8)
+        r.update(entry_name=name, init_entry=f"optimized:{init}", wall_total_s=time.perf_counter() - t0)
+        found[name] = r
+        print(f"{name}: validation caught {r['measures']['caught']:.3f} ({r['wall_total_s']:.0f} s)", flush=True)
+    jobs = [("furuta_rig_robust", FULL, DEFAULT_RIG, poles_to_theta(_poles(shipped["rig_robust"])),
+             "optimized:rig_robust")]
+    for name, preset in PRESETS.items():
+        jobs.append((name, load_params(preset), load_rig(preset), poles_to_theta(ripjax.C2), "C2"))
+    for name, nominal, rig, theta0, init in jobs:
+        t0 = time.perf_counter()
+        X = _default_states(_size(args, "rig_states"), seed=1)
+        plants = sample_plants(_size(args, "plants"), rig.tolerance_map(), seed=100, nominal=nominal)
+        r = run_robust_cmaes(np.asarray(theta0, float), X, plants, None, rig, evaluations=_size(args, "rig_evaluations"),
+                             popsize=8, nominal=nominal)
+        K = np.asarray(r["K"])
+        r["measures"] = rig_measures(K, rig, M=_size(args, "table_plants"), seed=0,
+                                     n_states=_size(args, "n_validation"), params=nominal)
+        r.update(entry_name=name, init_entry=init, params=nominal.to_dict(), rig=rig.to_dict(),
+                 wall_total_s=time.perf_counter() - t0)
+        found[name] = r
+        m = r["measures"]
+        print(f"{name}: held-out mean {m['caught_mean']:.3f}, worst {m['caught_worst']:.3f} "
+              f"({r['wall_total_s']:.0f} s)", flush=True)
+    _write(OUT / "search.json", json.dumps({**found, "command": _command(args), "machine": _machine()}, indent=1))
+    if not args.quick:
+        _ship(found, args)
+    return found
+
+
+def _ship(found: dict, args) -> None:
+    entries = {}
+    for name, r in found.items():
+        e = {"poles": [[float(z.real), float(z.imag)] for z in theta_to_poles(r["theta"])],
+             "K": [float(v) for v in r["K"]], "objective": "caught", "method": r.get("method", "cmaes"),
+             "init": r["init_entry"], "command": _command(args), "machine": _machine()}
+        if "rig" in r:
+            e.update(u_max=r["rig"]["u_max"], rig=r["rig"], params=r["params"], robust_measures=r["measures"],
+                     objective="caught on the rig: 0.5 mean + 0.5 mean of the worst quarter of the training plants")
+        else:
+            e.update(u_max=r["settings"]["u_max"], params=FULL.to_dict(), **{k: r["measures"][k] for k in
+                     ("held", "caught", "peak_u_V", "arm_travel_rad", "settling_time_s", "n_validation")})
+        entries[name] = e
+    for f in (ROOT / "results" / "optimized_poles.json", ROOT / "ripjax" / "data" / "optimized_poles.json"):
+        data = json.loads(f.read_text())
+        data.update(entries)
+        _write(f, json.dumps(data))
+
+
+# ------------------------------------------------------------------------------------------------
+def _designs() -> dict:
+    d = {"C1 (paper)": np.asarray(ripjax.C1), "C2 (paper)": np.asarray(ripjax.C2)}
+    for name, e in _shipped().items():
+        d[f"optimized:{name}"] = _poles(e)
+    return d
+
+
+def stage_table(args) -> dict:
+    from ripjax.metrics import verdicts
+    from ripjax.search.problem import DEFAULT_REGION, sobol_states
+
+    X = sobol_states(_size(args, "table_states"), DEFAULT_REGION, seed=0)
+    rows = {}
+    for label, poles in _designs().items():
+        row = {}
+        for model, p in (("paper", PAPER_PARAMS), ("furuta", FULL)):
+            K = _K(poles, p)  # the same K: both models have the same linearisation at Table 1
+            for lim, u in (("none", None), ("10V", 10.0)):
+                v = verdicts(K, X, params=p, u_max=u)
+                row[f"{model}_held_{lim}"] = float(v.held.mean())
+                row[f"{model}_caught_{lim}"] = float(v.caught.mean())
+            m = rig_measures(K, DEFAULT_RIG, M=_size(args, "table_plants"), seed=0,
+                             n_states=_size(args, "table_rig_states"), params=p)
+            row[f"{model}_rig_mean"], row[f"{model}_rig_worst"] = m["caught_mean"], m["caught_worst"]
+        rows[label] = row
+        print(label, {k: round(v, 3) for k, v in row.items()}, flush=True)
+    head = ("| design | model | held, none | caught, none | held, 10 V | caught, 10 V | rig mean | rig worst |\n"
+            "|---|---|---|---|---|---|---|---|\n")
+    lines = []
+    for label, r in rows.items():
+        for model in ("paper", "furuta"):
+            cells = [r[f"{model}_{k}"] for k in ("held_none", "caught_none", "held_10V", "caught_10V", "rig_mean",
+                                                 "rig_worst")]
+            lines.append(f"| {label if model == 'paper' else ''} | {model} | " + " | ".join(f"{c:.3f}" for c in cells)
+                         + " |")
+    note = (f"<!-- {_command(args)}; {len(X)} Sobol states (seed 0) of the default box, rig: "
+            f"{_size(args, 'table_plants')} held-out plants (seed 0) x {_size(args, 'table_rig_states')} states; "
+            f"{_machine()} -->\n")
+    _write(OUT / "furuta_table.md", note + head + "\n".join(lines) + "\n")
+    _write(OUT / "furuta_table.json", json.dumps({"rows": rows, "command": _command(args), "machine": _machine(),
+                                                  "n_states": len(X)}, indent=1))
+    return rows
+
+
+# ------------------------------------------------------------------------------------------------
+def stage_figure(args) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    from ripjax.metrics import verdicts
+
+    n = _size(args, "grid")
+    x2, x4 = np.linspace(-np.pi / 2, np.pi / 2, n), np.linspace(-10, 10, n)
+    G2, G4 = np.meshgrid(x2, x4)
+    X = np.stack([0 * G2, G2, 0 * G2, G4], axis=-1).reshape(-1, 4)
+    K = _K(ripjax.C2)
+    c = {m: verdicts(K, X, params=p).caught.reshape(n, n) for m, p in (("paper", PAPER_PARAMS), ("furuta", FULL))}
+    code = np.where(c["paper"] & c["furuta"], 3, np.where(c["paper"], 2, np.where(c["furuta"], 1, 0)))
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    cmap = ListedColormap(["#eeeeee", "#1b9e77", "#d95f02", "#7570b3"])
+    ax.pcolormesh(x2, x4, code, cmap=cmap, vmin=-0.5, vmax=3.5, shading="nearest")
+    for k, lab in enumerate(["neither catches", "only the full model", "only the paper's model", "both catch"]):
+        ax.plot([], [], "s", color=cmap(k), label=f"{lab} ({(code == k).mean():.1%})")
+    ax.set_xlabel("x2(0), pendulum angle [rad]")
+    ax.set_ylabel("x4(0), pendulum rate [rad/s]")
+    ax.set_title("C2, caught from (0, x2, 0, x4): paper's eqs. (4)-(8) vs the full model")
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    tmp = OUT / "c2_disagreement.tmp.png"
+    OUT.mkdir(parents=True, exist_ok=True)
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    os.replace(tmp, OUT / "c2_disagreement.png")
+    _write(OUT / "c2_disagreement.json", json.dumps({
+        "grid": n, "differ": float((c["paper"] != c["furuta"]).mean()), "caught_paper": float(c["paper"].mean()),
+        "caught_furuta": float(c["furuta"].mean()), "command": _command(args), "machine": _machine()}, indent=1))
+
+
+# ------------------------------------------------------------------------------------------------
+def stage_agree(args) -> dict:
+    from ripjax.metrics import verdicts
+    from ripjax.search.verify import numpy_rk4_outcomes
+
+    out = {}
+    with jax.enable_x64(True):
+        rng = np.random.default_rng(7)
+        X = rng.uniform([-np.pi, -np.pi / 2, -5, -10], [np.pi, np.pi / 2, 5, 10], size=(_size(args, "agree_states"), 4))
+        sets = {"C2": np.asarray(ripjax.C2)}
+        shipped = _shipped()
+        sets["optimized:" + ("furuta_caught" if "furuta_caught" in shipped else "caught")] = _poles(
+            shipped.get("furuta_caught", shipped["caught"]))
+        for name, poles in sets.items():
+            K = _K(poles, FULL)
+            t0 = time.perf_counter()
+            v = verdicts(K, X, params=FULL)
+            ref = numpy_rk4_outcomes(K, X, FULL)
+            out[name] = {"n": len(X), "held_agree": float((v.held == ref["held"]).mean()),
+                         "caught_agree": float((v.caught == ref["caught"]).mean()),
+                         "caught": float(v.caught.mean()), "wall_s": time.perf_counter() - t0}
+            print(name, out[name], flush=True)
+    _write(OUT / "agreement.json", json.dumps({**out, "precision": "float64", "reference": "numpy RK4, dt 1 ms, "
+                                               "generic Euler-Lagrange form, exact sign", "command": _command(args),
+                                               "machine": _machine()}, indent=1))
+    return out
+
+
+def _command(args) -> str:
+    return "python experiments/furuta.py" + (" --quick" if args.quick else "") + f" --stage {args.stage}"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run); writes no optimized: entries")
+    ap.add_argument("--stage", default="all", choices=["all", "search", "table", "figure", "agree"])
+    args = ap.parse_args(argv)
+    for stage in ("search", "table", "figure", "agree"):
+        if args.stage in (stage, "all"):
+            t0 = time.perf_counter()
+            globals()[f"stage_{stage}"](args)
+            print(f"stage {stage}: {time.perf_counter() - t0:.0f} s", flush=True)
+
+
+if __name__ == "__main__":
+    main()
