@@ -36,7 +36,7 @@ def test_optimize_with_an_evaluation_budget_is_the_same_on_two_runs(here, capsys
                      "--out", "sim", "--quiet"]) == 0
 
 
-def test_gradient_steps_are_deterministic_and_the_cap_does_not_count_compilation(tmp_path, capsys):
+def test_the_gradient_cap_does_not_count_compilation_and_the_bar_names_the_kept_step(tmp_path, capsys):
     s = SearchSettings(n_train=16, n_validation=32, eval_every=1, t_final=0.5, steps=3, lr=0.1)
     # a tiny cap: the first step (it compiles) is not counted, so the run gets exactly two steps
     r3 = run_search(s, tmp_path / "c.json", progress=True, final_measures=False, budget_s=1e-9)
@@ -46,10 +46,8 @@ def test_gradient_steps_are_deterministic_and_the_cap_does_not_count_compilation
     assert f"best train caught={r3['train_hard']:.3f} (step {r3['best_step']})" in err
     assert r3["stopped_by"] == "budget_s" and r3["steps"] == 2 and r3["steps_requested"] == 3
     assert r3["complete"] is True and "improved" in r3 and r3["chosen_by"].startswith("training caught")
-    # its two steps are those of the uncapped run (whose schedule is the same: it anneals over 3 steps)
-    r1 = run_search(s, tmp_path / "a.json", progress=False, final_measures=False, budget_s=1e6)
-    assert r1["stopped_by"] == "steps" and r1["steps"] == 3
-    assert r1["history"][2]["poles"] == r3["history"][2]["poles"]
+    # (that the same steps give the same result is tests/test_search.py's determinism test; a second run
+    # here would compile again)
 
 
 def test_no_better_than_the_start_warns_and_says_so_in_the_file(here, capsys):
