@@ -94,7 +94,11 @@ def test_held_runs_are_held_everywhere(gains):
 
 def test_measures_of_c2(gains):
     m = measures(gains["C2"], n_validation=256, reach_resolution=0.05)
-    assert 0.0 < m["caught"] <= m["held"] <= 1.0
+    from ripjax.search.problem import DEFAULT_REGION, sobol_states
+
+    v = verdicts(gains["C2"], sobol_states(256, DEFAULT_REGION, seed=0))  # the validation states, one by one
+    assert (m["held"], m["caught"]) == (float(v.held.mean()), float(v.caught.mean()))
+    assert abs(m["caught"] - 0.501) < 0.08  # C2 catches 0.501 of 2^14 states of the box (README)
     assert m["reach_x2_caught"] <= m["reach_x2_held"] <= m["reach_limit_x2"]
     assert m["reach_x1_held"] == pytest.approx(m["reach_limit_x1"])  # C2 holds every arm start up to pi
     assert format_reach(m["reach_x1_held"], m["reach_limit_x1"]).endswith("(the searched limit)")

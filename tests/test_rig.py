@@ -317,8 +317,21 @@ def test_rig_differs_from_ideal_and_verdicts_consistent(gains):
 
 
 def test_rig_measures_small(gains):
-    m = rigmod.rig_measures(gains["C2"], M=2, n_states=8, t_final=1.0)
-    for k in ("caught_mean", "caught_worst", "caught_q10", "caught_nominal_rig", "caught_ideal"):
-        assert 0.0 <= m[k] <= 1.0
-    assert m["caught_worst"] <= m["caught_q10"] <= m["caught_mean"] + 1e-12
-    assert len(m["caught_per_plant"]) == 2 and m["n_states"] == 8
+    """The robust measures against the same plants run one at a time and the ideal loop's verdicts."""
+    K = gains["C2"]
+    X = np.array([[0.0, 0.05, 0.0, 0.0], [0.02, -0.03, 0.1, 0.0], [0.0, 0.3, 0.0, 0.0], [0.3, -0.6, 0.0, 1.0],
+                  [0.0, 1.2, 0.0, 0.0], [0.05, 0.0, 0.0, 0.2], [1.0, 0.0, 0.0, 0.0], [0.0, 0.1, 0.0, -0.5]])
+    m = rigmod.rig_measures(K, M=2, x0=X, t_final=2.0)
+    plants = sample_plants(2, DEFAULT_RIG.tolerance, seed=0)
+    per = []
+    for i in range(2):
+        p = ripjax.Params(**{k: float(np.asarray(getattr(plants, k))[i]) for k in ripjax.PAPER_PARAMS.to_dict()})
+        per.append(float(rig_verdicts(K, X, params=p, t_final=2.0).caught.mean()))
+    assert m["caught_per_plant"] == pytest.approx(per, abs=1e-12)
+    assert (m["caught_mean"], m["caught_worst"]) == pytest.approx((np.mean(per), min(per)), abs=1e-12)
+    assert m["caught_q10"] == pytest.approx(float(np.quantile(per, 0.1)), abs=1e-12)
+    assert m["caught_nominal_rig"] == pytest.approx(float(rig_verdicts(K, X, t_final=2.0).caught.mean()), abs=1e-12)
+    ideal = ripjax.metrics.verdicts(K, X, t_final=2.0, u_max=10.0)
+    assert (m["caught_ideal"], m["held_ideal"]) == pytest.approx((ideal.caught.mean(), ideal.held.mean()), abs=1e-12)
+    assert 0 < m["caught_nominal_rig"] < 1 and 0 < m["caught_ideal"] < 1  # both kinds of start are in X
+    assert m["n_states"] == 8 and m["M"] == 2

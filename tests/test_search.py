@@ -79,15 +79,29 @@ def test_parse_u_max():
             parse_u_max(bad)
 
 
-def test_baselines_run_within_budget(tmp_path):
+def test_baselines_spend_their_evaluation_budget_and_report_what_they_found(tmp_path):
+    """An evaluation budget is spent exactly (the start, then whole generations), the result is the same
+    on a second run, and its reported training score is what the library's verdicts give for its poles."""
+    import ripjax
+    from ripjax.search.gradient import hard_objective
+    from ripjax.search.problem import sobol_states
+
     s = SearchSettings(**TINY)
+    X = sobol_states(s.n_train, s.region, seed=s.train_seed)
+    A, B, _, _ = ripjax.linearize()
+    start = hard_objective(ripjax.place(A, B, ripjax.C2), X, s)
     for method in ("random", "cmaes"):
-        r = run_baseline(method, s, budget_s=3.0, popsize=4, eval_every_s=1.0, final_measures=False)
-        assert r["wall_s"] >= 3.0 and r["evals"] > 1 and 0.0 <= r["train_hard"] <= 1.0
-        assert DesignBox().contains(np.array([complex(a, b) for a, b in r["poles"]]))
-        assert all(h2["train_hard"] >= h1["train_hard"] for h1, h2 in zip(r["history"], r["history"][1:], strict=False))
+        r = run_baseline(method, s, evaluations=9, popsize=4, final_measures=False)
+        assert r["evals"] == 9  # 1 + 2 generations of 4
+        again = run_baseline(method, s, evaluations=9, popsize=4, final_measures=False)
+        assert again["poles"] == r["poles"] and again["train_hard"] == r["train_hard"]
+        poles = np.array([complex(a, b) for a, b in r["poles"]])
+        assert DesignBox().contains(poles)
+        assert r["train_hard"] == hard_objective(ripjax.place(A, B, poles), X, s)  # recomputed independently
+        assert r["start_train_hard"] == start and r["train_hard"] >= start
+        assert r["improved"] == (r["train_hard"] > start)
     with pytest.raises(ValueError, match="method"):
-        run_baseline("grid", s, 1.0)
+        run_baseline("grid", s, evaluations=1)
 
 
 def _cli(*args):
