@@ -10,6 +10,7 @@ import os
 import signal
 import time
 
+import jax
 import numpy as np
 import pytest
 from conftest import run_here
@@ -17,6 +18,11 @@ from conftest import run_here
 import ripjax
 import ripjax.cli.output as output
 from ripjax.errors import InputError
+
+# JAX's backend starts here, as it does when any library test runs first: otherwise, when this file runs first,
+# its in-process CLI runs (an entry point: use_all_cpu_cores) give the rest of the session one device per core,
+# and tests that compare batches of different sizes bit for bit (test_design) see 1-ulp differences
+jax.devices()
 
 
 def one_line(capsys, command, *words):
