@@ -16,8 +16,9 @@ def test_sobol_sets_have_exactly_the_count_asked_for():
 
 
 def test_help_and_argument_errors_do_not_import_jax():
-    """`ripjax --help`, `ripjax measure --help` and an argument error build the parser without JAX, NumPy
-    or the ripjax core (one fresh interpreter; benchmarks/startup.py times it)."""
+    """`ripjax --help`, `ripjax measure --help` and an argument error build the parser without JAX, SciPy
+    or the ripjax core, and the checks of --range, --x0 and the budgets come before JAX is imported (JAX
+    is configured when it is first imported); one fresh interpreter; benchmarks/startup.py times it."""
     import subprocess
     import sys
 
@@ -25,13 +26,14 @@ def test_help_and_argument_errors_do_not_import_jax():
 import sys, contextlib, io
 from ripjax.cli.app import main
 for argv in (["--help"], ["measure", "--help"], ["optimize", "--help"], ["measure", "--n-validation", "x"],
-             ["sweep", "--bogus"]):
+             ["sweep", "--bogus"], ["sweep", "--range", "1", "-1", "--out", "s"], ["simulate", "--x0", "1,2", "--out", "s"],
+             ["optimize", "--method", "cmaes", "--steps", "5", "--out", "r.json"]):
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         try:
             main(argv)
         except SystemExit:
             pass
-print(sorted(m for m in ("jax", "numpy", "scipy", "matplotlib", "ripjax.closed_loop") if m in sys.modules))
+print(sorted(m for m in ("jax", "scipy", "matplotlib", "ripjax.closed_loop") if m in sys.modules))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr

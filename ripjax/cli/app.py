@@ -42,6 +42,55 @@ def configure_jax(args) -> None:
     configure_entry_point(float64=not getattr(args, "float32", False))
 
 
+class _ConfigureJaxOnImport:
+    """A ``sys.meta_path`` finder that configures JAX (:func:`configure_jax`) right after its first import
+    (before any array), so a subcommand's checks of its input run, and fail in one line, before JAX's
+    import (about 2.5 s).  It finds JAX as Python would and runs JAX's own loader, then configures."""
+
+    def __init__(self, args):
+        self.args = args
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "jax":
+            return None
+        _remove_jax_hook()
+        from importlib.machinery import PathFinder
+
+        spec = PathFinder.find_spec(name, path)
+        if spec is not None and spec.loader is not None:
+            spec.loader = _ThenConfigure(spec.loader, self.args)
+        return spec
+
+
+class _ThenConfigure:
+    """JAX's loader, then :func:`configure_jax`."""
+
+    def __init__(self, loader, args):
+        self.loader, self.args = loader, args
+
+    def create_module(self, spec):
+        return self.loader.create_module(spec)
+
+    def exec_module(self, module):
+        module.__loader__ = module.__spec__.loader = self.loader
+        self.loader.exec_module(module)
+        configure_jax(self.args)
+
+
+def _remove_jax_hook() -> None:
+    sys.meta_path[:] = [f for f in sys.meta_path if not isinstance(f, _ConfigureJaxOnImport)]
+
+
+def configure_on_first_import(args) -> None:
+    """:func:`configure_jax` now if JAX is already imported (the command run in a Python process), else
+    when it is first imported (``ripjax ...``: the input is checked first, without JAX)."""
+    if "jax" in sys.modules:
+        configure_jax(args)
+    else:
+        _remove_jax_hook()
+        sys.meta_path.insert(0, _ConfigureJaxOnImport(args))
+
+
 # ----------------------------------------------------------------------------------------------
 # ripjax design (optional: ripjax.design, which needs Bokeh only when it runs)
 
@@ -188,7 +237,7 @@ def _run(args) -> int:
             break
     try:
         if args.configure:
-            configure_jax(args)
+            configure_on_first_import(args)
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"{prog}: error: {first_line(exc)}", file=sys.stderr)
@@ -203,6 +252,7 @@ def _run(args) -> int:
             return exc.exit_code
         return 143 if _received and _received[0] == signal.SIGTERM else 130
     finally:
+        _remove_jax_hook()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
 

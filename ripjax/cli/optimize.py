@@ -233,13 +233,14 @@ VALIDATION_PLANT_SEED = 0
 
 
 def run(args) -> int:
-    from ..search.gradient import SearchSettings, checkpoint_path
-
     if getattr(args, "rig", None) is not None:
         return _run_rig(args)
     refuse_without_rig(args, *RIG_ONLY)
-    resolve_budget(args, rig=False)
+    resolve_budget(args, rig=False)  # these checks come before JAX's import
     out = check_out_file(args.out)
+
+    from ..search.gradient import SearchSettings, checkpoint_path
+
     ckpt = checkpoint_path(out)
     if args.method != "gradient":
         for dest, opt in (("resume", "--resume"), ("checkpoint_every", "--checkpoint-every"),
@@ -381,14 +382,15 @@ def _check_rig_options(args):
 
 
 def _run_rig(args) -> int:
+    out = check_out_file(args.out)
+    _check_rig_options(args)
+    resolve_budget(args, rig=True)  # these checks come before JAX's import
+
     import numpy as np
 
     from ..poles import resolve_poles
     from ..search.space import poles_to_theta
 
-    out = check_out_file(args.out)
-    _check_rig_options(args)
-    resolve_budget(args, rig=True)
     args.dt = 1e-3
     check_steps(args)
     rig = load_rig_option(args)

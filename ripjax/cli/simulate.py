@@ -69,9 +69,9 @@ def verdict_text(o: dict) -> str:
 def run(args) -> int:
     import numpy as np
 
+    starts = [parse_state(s, args.float32) for s in (args.x0 or ["0,0.3,0,0"])]  # before JAX's import
     params = load_params(args)
     controllers = pole_sets(args.poles or ["C1", "C2"], args)
-    starts = [parse_state(s, args.float32) for s in (args.x0 or ["0,0.3,0,0"])]
     check_steps(args)
     rig = load_rig_option(args)
     check_out_folder(args.out, args.force)

@@ -85,13 +85,14 @@ def grid(args) -> list:
 
 
 def run(args) -> int:
+    grids = grid(args)  # checked before JAX is imported: a mistake here is one line at once
+
     import numpy as np
 
     from ..metrics import FAIL_ANGLE, axis_states, held_interval, verdicts
 
     params = load_params(args)
     controllers = pole_sets(args.poles or ["C1", "C2"], args)
-    grids = grid(args)
     check_steps(args)
     rig = load_rig_option(args)
     check_out_folder(args.out, args.force)
