@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+import weakref
 
 import numpy as np
 import pytest
@@ -440,11 +441,12 @@ def test_design_without_bokeh_says_how_to_install(here, monkeypatch, capsys):
     assert len(err) == 1 and 'pip install "ripjax[design]"' in err[0]
 
 
-@pytest.mark.parametrize("where", ["__del__", "gc callback"])
+@pytest.mark.parametrize("where", ["__del__", "gc callback", "weakref callback"])
 def test_an_interrupt_inside_a_gc_callback_or_del_is_sent_again_not_lost(here, monkeypatch, capsys, where):
-    """Python drops an exception raised inside a gc callback or a ``__del__`` ("Exception ignored"), so a
-    SIGTERM that lands there must be sent again a moment later instead of raising there: the command
-    then ends as terminated (143), not as if nothing happened (0)."""
+    """Python drops an exception raised inside a gc callback, a ``__del__`` or a weakref callback
+    ("Exception ignored"), so a SIGTERM that lands there must be sent again a moment later: the command
+    then ends as terminated (143), not as if nothing happened (0).  The weakref case was lost until this
+    round (the full file failed on it once in two runs, through a WeakSet callback inside a collection)."""
     import gc
 
     from ripjax.cli import app
@@ -464,6 +466,11 @@ def test_an_interrupt_inside_a_gc_callback_or_del_is_sent_again_not_lost(here, m
         if where == "__del__":
             dying = Dying()
             del dying
+        elif where == "weakref callback":  # as the collector runs them (JAX's WeakSets): no frame tells
+            obj = type("Plain", (), {})()
+            ref = weakref.ref(obj, lambda r: os.kill(os.getpid(), signal.SIGTERM))
+            del obj
+            assert ref() is None
         else:
             gc.callbacks.append(callback)
             try:

@@ -204,8 +204,24 @@ def _interrupt_handler(make_exception):
             threading.Timer(0.05, os.kill, (os.getpid(), signum)).start()
             return
         _received.append(signum)
-        raise make_exception()
+        exc = make_exception()
+        exc.ripjax_signal = signum  # so _resend_if_dropped knows it
+        raise exc
     return handler
+
+
+def _resend_if_dropped(previous_hook):
+    """A ``sys.unraisablehook`` for the length of a command: Python drops an exception raised where it
+    cannot propagate (a weakref callback run by the garbage collector, which :func:`_would_be_lost` cannot
+    recognise from the frames, as well as gc callbacks and ``__del__``).  If that exception is one of the
+    handlers' interrupts, the signal is sent again 50 ms later instead of being lost; anything else goes
+    to the previous hook."""
+    def hook(unraisable):
+        signum = getattr(unraisable.exc_value, "ripjax_signal", None)
+        if signum is None:
+            return previous_hook(unraisable)
+        threading.Timer(0.05, os.kill, (os.getpid(), signum)).start()
+    return hook
 
 
 _received: list = []
@@ -235,6 +251,8 @@ def _run(args) -> int:
             previous[signum] = signal.signal(signum, handler)
         except ValueError:  # not the main thread
             break
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _resend_if_dropped(previous_hook)
     try:
         if args.configure:
             configure_on_first_import(args)
@@ -252,6 +270,7 @@ def _run(args) -> int:
             return exc.exit_code
         return 143 if _received and _received[0] == signal.SIGTERM else 130
     finally:
+        sys.unraisablehook = previous_hook
         _remove_jax_hook()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
