@@ -13,13 +13,11 @@ from __future__ import annotations
 import sys
 import time
 
-import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError
-from ..linearize import linearize
-from .gradient import SearchSettings, gain_from_theta, hard_objective, initial_theta
-from .problem import measures, sobol_states
+from .driver import CMASampler, RandomSampler, ZerothState, run_zeroth_order
+from .gradient import IdealProblem, SearchSettings, hard_objective, initial_theta
 from .space import theta_to_poles
 
 __all__ = ["run_baseline", "METHODS"]
@@ -53,85 +51,51 @@ def run_baseline(method: str, settings: SearchSettings, budget_s: float | None =
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
             raise InputError(f"{name} must be a whole number >= 1, got {v!r}")
     s = settings
-    dtype = jnp.result_type(float)
-    X = jnp.asarray(sobol_states(s.n_train, s.region, seed=s.train_seed), dtype)
-    V = jnp.asarray(sobol_states(s.n_validation, s.region, seed=0), dtype)
-    lin = linearize(s.params)
-    rng = np.random.default_rng(s.seed)
-
-    def score(theta, data):
-        return hard_objective(gain_from_theta(jnp.asarray(theta, dtype), s.params, s.box, lin), data, s)
+    problem = IdealProblem(s, validate=False)
 
     # the same start as the gradient search (for "random" its best-of-draws is computed again here)
     if progress:
         print(f"{method}: scoring the start on {s.n_train} training and {s.n_validation} validation states "
               "(compiles first)", file=sys.stderr, flush=True)
     t_start = time.perf_counter()
-    theta0 = initial_theta(s.init, s.seed, s.box, score=lambda t: score(t, X))
-    best_theta, best = theta0, score(theta0, X)
-    start_score = best
-    wall = time.perf_counter() - t_start
-    history = [{"evals": 1, "generation": 0, "wall_s": wall, "train_hard": best, "validation": score(theta0, V)}]
-    es = None
-    if method == "cmaes":
-        import cma
+    theta0 = initial_theta(s.init, s.seed, s.box, score=problem.train_score)
+    state = ZerothState.start(theta0, problem.score(theta0), time.perf_counter() - t_start)
 
-        es = cma.CMAEvolutionStrategy(list(theta0), sigma0, {"popsize": popsize, "seed": s.seed + 1, "verbose": -9})
-    evals, gen, capped, stopped_by = 1, 0, 0.0, "evaluations"
-    while True:
-        if evaluations is not None and evals + popsize > evaluations:
-            break
-        if budget_s is not None and capped >= budget_s:
-            stopped_by = "budget_s"
-            break
-        t0 = time.perf_counter()
-        if es is None:
-            cands = rng.uniform(-np.pi / 2, np.pi / 2, size=(popsize, 4))
-        else:
-            cands = np.asarray(es.ask())
-        scores = [score(c, X) for c in cands]
-        if es is not None:
-            es.tell(list(cands), [-v for v in scores])
-        k = int(np.argmax(scores))
-        if scores[k] > best:
-            best, best_theta = scores[k], cands[k]
-        evals += len(cands)
-        gen += 1
-        dt_gen = time.perf_counter() - t0
-        wall += dt_gen
-        capped += dt_gen
-        last = ((evaluations is not None and evals + popsize > evaluations)
-                or (budget_s is not None and capped >= budget_s))
-        if gen % eval_every == 0 or last:
-            history.append({"evals": evals, "generation": gen, "wall_s": wall, "train_hard": best,
-                            "validation": score(best_theta, V)})
-            if progress:
-                print(f"{method}: {evals} evals ({wall:.0f} s): best train {s.objective} {best:.3f}, "
-                      f"its validation {s.objective} {history[-1]['validation']:.3f}", file=sys.stderr, flush=True)
-    K = gain_from_theta(jnp.asarray(best_theta, dtype), s.params, s.box, lin)
+    def record(st: ZerothState) -> dict:
+        return {"evals": st.evals, "generation": st.generation, "wall_s": st.wall_s, "train_hard": st.score,
+                "validation": hard_objective(problem.gain(st.theta), problem.V, s)}
+
+    def report(st: ZerothState):
+        print(f"{method}: {st.evals} evals ({st.wall_s:.0f} s): best train {s.objective} {st.score:.3f}, "
+              f"its validation {s.objective} {st.history[-1]['validation']:.3f}", file=sys.stderr, flush=True)
+
+    state = state._replace(history=[record(state)])
+    sampler = (RandomSampler(popsize, s.seed) if method == "random"
+               else CMASampler(theta0, sigma0, popsize, s.seed + 1))
+    state, stopped_by = run_zeroth_order(problem, sampler, state, evaluations=evaluations, budget_s=budget_s,
+                                         record_every=eval_every, record=record, progress=report if progress else None)
+    K = problem.gain(state.theta)
     result = {
         "method": {"random": "random search", "cmaes": "CMA-ES"}[method],
         "budget_s": budget_s,
         "evaluations": evaluations,
         "stopped_by": stopped_by,
-        "wall_s": wall,
-        "evals": evals,
+        "wall_s": state.wall_s,
+        "evals": state.evals,
         "chosen_by": f"training {s.objective} (hard fraction of the {s.n_train} training states)",
-        "improved": bool(best > start_score),
-        "start_train_hard": start_score,
-        "theta": np.asarray(best_theta).tolist(),
-        "poles": [[float(p.real), float(p.imag)] for p in theta_to_poles(np.asarray(best_theta), s.box)],
+        "improved": bool(state.score > state.start_score),
+        "start_train_hard": state.start_score,
+        "theta": np.asarray(state.theta).tolist(),
+        "poles": [[float(p.real), float(p.imag)] for p in theta_to_poles(np.asarray(state.theta), s.box)],
         "K": np.asarray(K, dtype=float).tolist(),
         "u_max": s.u_max,
         "objective": s.objective,
-        "train_hard": best,
-        "history": history,
+        "train_hard": state.score,
+        "history": state.history,
     }
     if final_measures:
         if progress:
             print(f"{method}: measuring the result on {s.n_validation} validation states, reaches and settling",
                   file=sys.stderr, flush=True)
-        result["measures"] = measures(K, u_max=s.u_max, params=s.params, n_validation=s.n_validation,
-                                      region=s.region, t_final=s.t_final, dt=s.dt, settle=s.settle,
-                                      arm_limit=s.arm_limit)
+        result["measures"] = problem.measures(K)
     return result

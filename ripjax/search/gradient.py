@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .. import _checks, _testhook
+from .. import _checks
 from .._checks import positive_float
 from ..closed_loop import make_loop
 from ..errors import InputError
@@ -43,6 +43,7 @@ from ..params import PAPER_PARAMS, Params
 from ..place import C1, C2, place_from_coefficients
 from ..poles import format_poles, parse_poles
 from .checkpoint import read_checkpoint, seal, validate_checkpoint, write_json_atomic
+from .driver import SearchState, Step, run_gradient
 from .problem import DEFAULT_REGION, RegionBox, measures, sobol_states
 from .space import DEFAULT_BOX, DesignBox, poles_to_theta, theta_to_coefficients, theta_to_poles
 from .surrogate import SurrogateConfig, surrogate_batch
@@ -260,23 +261,117 @@ def _poles_json(theta, box):
     return [[float(p.real), float(p.imag)] for p in theta_to_poles(np.asarray(theta, dtype=np.float64), box)]
 
 
-def _state_to_json(theta, opt_state):
-    leaves = jax.tree_util.tree_leaves(opt_state)
-    return {"theta": np.asarray(theta).tolist(), "opt_leaves": [np.asarray(v).tolist() for v in leaves]}
+class IdealProblem:
+    """The search on the ideal loop (a :class:`~ripjax.search.driver.GradientProblem`): ``settings``' training
+    states ``X`` and validation states ``V``, schedule, surrogate (``vg``, default :func:`make_value_and_grad`)
+    and hard scores: ``score`` is the training fraction with (unless ``validate=False``) the validation ones."""
+
+    def __init__(self, settings: SearchSettings, *, vg=None, validate: bool = True):
+        s = self.settings = settings
+        self.dtype = jnp.result_type(float)
+        self.X = jnp.asarray(sobol_states(s.n_train, s.region, seed=s.train_seed), self.dtype)
+        self.lin = linearize(s.params)
+        self.validate = validate
+        self._vg, self._V = vg, None
+
+    @property
+    def V(self):  # made on first use: the designer's problem never needs it
+        if self._V is None:
+            self._V = jnp.asarray(sobol_states(self.settings.n_validation, self.settings.region, seed=0), self.dtype)
+        return self._V
+
+    def gain(self, theta):
+        s = self.settings
+        return gain_from_theta(jnp.asarray(theta, self.dtype), s.params, s.box, self.lin)
+
+    def train_score(self, theta) -> float:
+        return hard_objective(self.gain(theta), self.X, self.settings)
+
+    def validation_scores(self, theta) -> dict:
+        val = hard_scores(self.gain(theta), self.V, self.settings)
+        return {"validation": val[self.settings.objective], "validation_held": val["held"],
+                "validation_caught": val["caught"]}
+
+    def score(self, theta):
+        return self.train_score(theta), (self.validation_scores(theta) if self.validate else {})
+
+    def temperatures(self, k: int, fraction=None):
+        return self.settings.schedule(k)
+
+    @property
+    def vg(self):  # make_value_and_grad on the training states, made on first use
+        if self._vg is None:
+            self._vg = make_value_and_grad(self.settings, self.X)
+        return self._vg
+
+    def value_and_grad(self, theta, temperatures):
+        grad, (sur, _) = self.vg(theta, *(jnp.asarray(v, self.dtype) for v in temperatures))
+        return grad, sur
+
+    def measures(self, K) -> dict:
+        s = self.settings
+        return measures(K, u_max=s.u_max, params=s.params, n_validation=s.n_validation, region=s.region,
+                        t_final=s.t_final, dt=s.dt, settle=s.settle, arm_limit=s.arm_limit)
 
 
-def _state_from_json(state, opt, dtype):
-    try:
-        theta = jnp.asarray(state["theta"], dtype)
-        template = opt.init(theta)
-        leaves, treedef = jax.tree_util.tree_flatten(template)
-        loaded = state["opt_leaves"]
-        if len(loaded) != len(leaves):
-            raise ValueError("optimizer state has the wrong structure")
-        new = [jnp.asarray(v, dtype=t.dtype).reshape(t.shape) for v, t in zip(loaded, leaves, strict=True)]
-        return theta, jax.tree_util.tree_unflatten(treedef, new)
-    except (KeyError, TypeError, ValueError, OverflowError) as exc:
-        raise InputError(f"checkpoint is corrupt: cannot restore the optimiser state ({str(exc)[:200]})") from None
+def _resume_state(s: SearchSettings, ckpt: Path, opt, dtype) -> SearchState:
+    data = read_checkpoint(ckpt)
+    validate_checkpoint(data, ckpt, n_steps=s.steps)
+    if data.get("fingerprint") != s.fingerprint():
+        theirs = data.get("settings", {})
+        diff = sorted(k for k in set(theirs) | set(s.to_dict()) if theirs.get(k) != s.to_dict().get(k))
+        raise InputError(
+            f"checkpoint {ckpt} belongs to different settings (differs in: {', '.join(diff) or 'fingerprint'}); "
+            "refusing to resume it"
+        )
+    return SearchState.from_checkpoint(data, opt, dtype)
+
+
+def _start_state(problem: IdealProblem, opt, progress: bool) -> SearchState:
+    s = problem.settings
+    if progress:
+        print(f"optimize: scoring the start on {s.n_train} training and {s.n_validation} validation states "
+              "(compiles first)", file=sys.stderr, flush=True)
+    t_start = time.perf_counter()  # the start (and, for "random", its draws) counts in the wall-clock
+    theta = jnp.asarray(initial_theta(s.init, s.seed, s.box, score=problem.train_score), problem.dtype)
+    train = problem.train_score(theta)
+    wall = time.perf_counter() - t_start
+    rec = {"step": 0, "wall_s": wall, "surrogate": None, "train_hard": train, **problem.validation_scores(theta),
+           "poles": _poles_json(theta, s.box)}
+    best = {"step": 0, "train_hard": train, "theta": np.asarray(theta).tolist()}
+    return SearchState(theta, opt.init(theta), 0, wall, best, [rec])
+
+
+def _step_record(box):
+    def record(step: Step) -> dict:
+        tau, width, softness = step.temperatures
+        rec = {"step": step.step, "wall_s": step.wall_s, "surrogate": float(step.value), "train_hard": None,
+               "validation": None, "poles": _poles_json(step.theta, box), "tau": tau, "sat_width": width,
+               "softness": softness}
+        if step.scored is not None:
+            rec["train_hard"] = step.scored[0]
+            rec.update(step.scored[1])
+        return rec
+
+    return record
+
+
+def _progress_bar(s: SearchSettings, initial: int):
+    """A tqdm bar on stderr and the driver's progress callback that updates it."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=s.steps, initial=initial, desc="optimize", unit="step", dynamic_ncols=True)
+    bar.set_postfix_str("compiling the gradient (the first step takes longest)")
+
+    def update(step: Step):
+        best, history = step.state.best, step.state.history
+        val = next((h["validation"] for h in reversed(history) if h["validation"] is not None), None)
+        poles = format_poles(np.array([complex(a, b) for a, b in history[-1]["poles"]]), compact=True)
+        bar.set_postfix_str(f"surrogate={float(step.value):.3f} best train {s.objective}={best['train_hard']:.3f} "
+                            f"(step {best['step']}) validation {s.objective}={val:.3f} poles=[{poles}]")
+        bar.update(1)
+
+    return bar, update
 
 
 def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoint_every: int = 1,
@@ -289,133 +384,58 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
     past ``budget_s`` seconds, not counting the first step of this call (which compiles); the result
     then says ``"stopped_by": "budget_s"`` and records the steps done.  ``result["improved"]`` is
     ``False`` when the kept iterate is the start (the search found nothing better on the training
-    states).
+    states).  ``progress``: the start's and the final measures' lines and a progress bar on stderr.
 
     ``stop_after`` ends the run early after that many steps *in this call* (for tests of resume);
-    the checkpoint then lets a later call finish it.  Returns the result dictionary.
+    the checkpoint then lets a later call finish it.  Returns the result dictionary.  The loop is
+    :func:`ripjax.search.driver.run_gradient` on :class:`IdealProblem`.
     """
     if budget_s is not None:
         budget_s = positive_float("budget_s", budget_s)
     s = settings
     out = Path(out)
     ckpt = checkpoint_path(out)
-    dtype = jnp.result_type(float)
-    X = jnp.asarray(sobol_states(s.n_train, s.region, seed=s.train_seed), dtype)
-    V = jnp.asarray(sobol_states(s.n_validation, s.region, seed=0), dtype)
+    problem = IdealProblem(s)
     opt = optax.adam(s.lr)
-    lin = linearize(s.params)
+    state = _resume_state(s, ckpt, opt, problem.dtype) if resume else _start_state(problem, opt, progress)
 
-    if resume:
-        data = read_checkpoint(ckpt)
-        validate_checkpoint(data, ckpt, n_steps=s.steps)
-        if data.get("fingerprint") != s.fingerprint():
-            theirs = data.get("settings", {})
-            diff = sorted(k for k in set(theirs) | set(s.to_dict()) if theirs.get(k) != s.to_dict().get(k))
-            raise InputError(
-                f"checkpoint {ckpt} belongs to different settings (differs in: {', '.join(diff) or 'fingerprint'}); "
-                "refusing to resume it"
-            )
-        theta, opt_state = _state_from_json(data["state"], opt, dtype)
-        step, history, best = int(data["step"]), data["history"], data["best"]
-        wall = float(data["wall_s"])
-    else:
-        def score(t):
-            return hard_objective(gain_from_theta(jnp.asarray(t, dtype), s.params, s.box, lin), X, s)
+    def save(state: SearchState):
+        write_json_atomic(ckpt, seal({"fingerprint": s.fingerprint(), "settings": s.to_dict(),
+                                      **state.to_checkpoint()}))
 
-        if progress:
-            print(f"optimize: scoring the start on {s.n_train} training and {s.n_validation} validation states "
-                  "(compiles first)", file=sys.stderr, flush=True)
-        t_start = time.perf_counter()  # the start (and, for "random", its draws) counts in the wall-clock
-        theta = jnp.asarray(initial_theta(s.init, s.seed, s.box, score=score), dtype)
-        opt_state = opt.init(theta)
-        step, history = 0, []
-        best = {"step": 0, "train_hard": score(theta), "theta": np.asarray(theta).tolist()}
-        wall = time.perf_counter() - t_start
-        K0 = gain_from_theta(theta, s.params, s.box, lin)
-        val = hard_scores(K0, V, s)
-        history.append({"step": 0, "wall_s": wall, "surrogate": None, "train_hard": best["train_hard"],
-                        "validation": val[s.objective], "validation_held": val["held"],
-                        "validation_caught": val["caught"], "poles": _poles_json(theta, s.box)})
-
-    vg = make_value_and_grad(s, X)
-
-    def save():
-        write_json_atomic(ckpt, seal({
-            "fingerprint": s.fingerprint(), "settings": s.to_dict(), "step": step, "wall_s": wall,
-            "state": _state_to_json(theta, opt_state), "history": history, "best": best,
-        }))
-
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=s.steps, initial=step, desc="optimize", unit="step", dynamic_ncols=True)
-        bar.set_postfix_str("compiling the gradient (the first step takes longest)")
-    done_here, capped_wall, stopped_by = 0, 0.0, None
+    bar, update = _progress_bar(s, state.step) if progress else (None, None)
     try:
-        while step < s.steps and (stop_after is None or done_here < stop_after):
-            if budget_s is not None and capped_wall >= budget_s:
-                stopped_by = "budget_s"
-                break
-            tau, width, softness = s.schedule(step)
-            t0 = time.perf_counter()
-            grad, (sur, hard) = vg(theta, *(jnp.asarray(v, dtype) for v in (tau, width, softness)))
-            grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
-            updates, new_opt_state = opt.update(-grad, opt_state, theta)
-            new_theta = optax.apply_updates(theta, updates)
-            jax.block_until_ready(new_theta)
-            new_wall = wall + time.perf_counter() - t0
-            new_step, new_best = step + 1, best
-            rec = {"step": new_step, "wall_s": new_wall, "surrogate": float(sur), "train_hard": None,
-                   "validation": None, "poles": _poles_json(new_theta, s.box), "tau": tau, "sat_width": width,
-                   "softness": softness}
-            if new_step % s.eval_every == 0 or new_step == s.steps:
-                K = gain_from_theta(new_theta, s.params, s.box, lin)
-                rec["train_hard"] = hard_objective(K, X, s)
-                val = hard_scores(K, V, s)
-                rec["validation"] = val[s.objective]
-                rec["validation_held"], rec["validation_caught"] = val["held"], val["caught"]
-                if rec["train_hard"] > best["train_hard"]:
-                    new_best = {"step": new_step, "train_hard": rec["train_hard"],
-                                "theta": np.asarray(new_theta).tolist()}
-            # commit the step in one assignment: a Ctrl-C before it leaves the previous step intact
-            theta, opt_state, wall, step, best, history = (
-                new_theta, new_opt_state, new_wall, new_step, new_best, [*history, rec])
-            if done_here:  # the first step of a call compiles: not counted against budget_s
-                capped_wall += time.perf_counter() - t0
-            done_here += 1
-            if step % checkpoint_every == 0 or step == s.steps:
-                save()
-                _testhook.pause("checkpoint")
-            if bar is not None:
-                val = next((h["validation"] for h in reversed(history) if h["validation"] is not None), None)
-                poles = format_poles(np.array([complex(a, b) for a, b in rec["poles"]]), compact=True)
-                bar.set_postfix_str(f"surrogate={float(sur):.3f} best train {s.objective}={best['train_hard']:.3f} "
-                                    f"(step {best['step']}) validation {s.objective}={val:.3f} poles=[{poles}]")
-                bar.update(1)
-    except KeyboardInterrupt:
-        save()
-        raise
+        state, stopped_by = run_gradient(problem, opt, state, steps=s.steps, budget_s=budget_s,
+                                         stop_after=stop_after, score_every=s.eval_every, record=_step_record(s.box),
+                                         checkpoint=save, checkpoint_every=checkpoint_every, progress=update)
     finally:
         if bar is not None:
             bar.close()
-    if step < s.steps and stopped_by is None:
-        save()
-        return {"steps": step, "complete": False, "checkpoint": str(ckpt)}
-    if stopped_by is not None and step % checkpoint_every:
-        save()
+    if stopped_by == "stop_after":
+        return {"steps": state.step, "complete": False, "checkpoint": str(ckpt)}
+    result = _result(problem, state, stopped_by, budget_s)
+    if final_measures:
+        if progress:
+            print(f"optimize: measuring the result on {s.n_validation} validation states, reaches and settling",
+                  file=sys.stderr, flush=True)
+        result["measures"] = problem.measures(problem.gain(state.best["theta"]))
+    write_json_atomic(out, result)
+    return result
 
-    theta_best = jnp.asarray(best["theta"], dtype)
-    K = gain_from_theta(theta_best, s.params, s.box, lin)
-    result = {
+
+def _result(problem: IdealProblem, state: SearchState, stopped_by: str, budget_s) -> dict:
+    s, best, history = problem.settings, state.best, state.history
+    theta_best = jnp.asarray(best["theta"], problem.dtype)
+    K = problem.gain(theta_best)
+    return {
         "method": "gradient (Adam, forward mode)",
         "settings": s.to_dict(),
-        "steps": step,
+        "steps": state.step,
         "steps_requested": s.steps,
         "complete": True,
-        "stopped_by": stopped_by or "steps",
+        "stopped_by": stopped_by,
         "budget_s": budget_s,
-        "wall_s": wall,
+        "wall_s": state.wall_s,
         "best_step": best["step"],
         "chosen_by": f"training {s.objective} (hard fraction of the {s.n_train} training states)",
         "improved": best["step"] > 0,
@@ -428,12 +448,3 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
         "train_hard": best["train_hard"],
         "history": history,
     }
-    if final_measures:
-        if progress:
-            print(f"optimize: measuring the result on {s.n_validation} validation states, reaches and settling",
-                  file=sys.stderr, flush=True)
-        result["measures"] = measures(K, u_max=s.u_max, params=s.params, n_validation=s.n_validation,
-                                      region=s.region, t_final=s.t_final, dt=s.dt, settle=s.settle,
-                                      arm_limit=s.arm_limit)
-    write_json_atomic(out, result)
-    return result

@@ -42,6 +42,7 @@ from ..errors import InputError
 from ..linearize import linearize
 from ..params import PAPER_PARAMS
 from ..rig import DEFAULT_RIG, RigProfile, _rig_consts, _rig_rollout, rig_verdicts
+from .driver import CMASampler, SearchState, Step, ZerothState, run_gradient, run_zeroth_order
 from .gradient import gain_from_theta
 from .space import DEFAULT_BOX
 from .surrogate import SoftMPReduction, SurrogateConfig, settled_probability, success_probability
@@ -194,6 +195,36 @@ def _check_budget(budget_s, count, count_name):
         raise InputError(f"budget_s must be > 0, got {budget_s!r}")
 
 
+class RigProblem:
+    """The robust search problem (:class:`ripjax.search.driver.GradientProblem`): the hard ``aggregate``
+    of the rig's caught fractions over ``plants`` x ``X`` (``score``: the aggregate, with the mean and
+    the worst plant), and the rig surrogate's value and gradient from ``X_grad`` x ``plants``
+    (:func:`make_rig_value_and_grad`) with its widths annealed geometrically from their first to their
+    second value (``anneal``: ``{"tau": (a, b), "softness": ..., "sat_width": ...}``)."""
+
+    def __init__(self, X, plants, rig=DEFAULT_RIG, *, t_final=5.0, dt=1e-3, aggregate=DEFAULT_AGGREGATE,
+                 nominal=PAPER_PARAMS, X_grad=None, anneal=None):
+        self.X, self.plants, self.rig, self.t_final, self.dt = X, plants, rig, t_final, dt
+        self.aggregate, self.anneal = aggregate, anneal
+        self.lin = linearize(nominal)  # K designed on the nominal plant (Table 1 by default)
+        self._f = None if anneal is None else make_rig_value_and_grad(
+            X if X_grad is None else X_grad, plants, rig, t_final=t_final, dt=dt, aggregate=aggregate,
+            nominal=nominal)
+
+    def gain(self, theta):
+        return _gain(theta, self.lin)
+
+    def score(self, theta):
+        h, mean, worst = _hard(theta, self.lin, self.X, self.plants, self.rig, self.t_final, self.dt, self.aggregate)
+        return h, {"train_mean": mean, "train_worst": worst}
+
+    def temperatures(self, k, fraction):
+        return {name: float(a * (b / a) ** fraction) for name, (a, b) in self.anneal.items()}
+
+    def value_and_grad(self, theta, temperatures):
+        return self._f(theta, **temperatures)
+
+
 def run_robust_gradient(theta0, X, plants, budget_s=None, rig=DEFAULT_RIG, *, steps=None, lr=0.05, lr_end=None,
                         t_final=5.0, dt=1e-3, aggregate: PlantAggregate = DEFAULT_AGGREGATE, X_grad=None,
                         eval_every=5, tau=(0.3, 0.1), softness=(0.5, 0.15), sat_width=(1.0, 0.05),
@@ -209,61 +240,47 @@ def run_robust_gradient(theta0, X, plants, budget_s=None, rig=DEFAULT_RIG, *, st
     at the end); the learning rate likewise from ``lr`` to ``lr_end`` (default: constant).  Measured
     (48 plants x 96 states, 300 s, from C2): at a constant 0.05 the hard score climbed to 0.700 in 100
     steps, then fell to 0.36 as the widths sharpened (the kept iterate is the best one); decayed to
-    0.02 or 0.005 the search settled in a basin of four real poles at 0.642 and 0.637."""
+    0.02 or 0.005 the search settled in a basin of four real poles at 0.642 and 0.637.  The loop is
+    :func:`ripjax.search.driver.run_gradient` on :class:`RigProblem`, each iterate scored before its step."""
     _check_budget(budget_s, steps, "steps")
     lr_end = lr if lr_end is None else lr_end
     if not (lr > 0 and lr_end > 0):
         raise InputError(f"learning rates must be > 0, got lr={lr!r}, lr_end={lr_end!r}")
     import optax
 
-    lin = linearize(nominal)  # K designed on the nominal plant (Table 1 by default)
     t0 = time.perf_counter()
-    f = make_rig_value_and_grad(X if X_grad is None else X_grad, plants, rig, t_final=t_final, dt=dt,
-                                aggregate=aggregate, nominal=nominal)
+    anneal = {"tau": tau, "softness": softness, "sat_width": sat_width}
+    problem = RigProblem(X, plants, rig, t_final=t_final, dt=dt, aggregate=aggregate, nominal=nominal, X_grad=X_grad,
+                         anneal=anneal)
     opt = optax.inject_hyperparams(optax.adam)(learning_rate=lr)
     theta = jnp.asarray(theta0, jnp.result_type(float))
-    state = opt.init(theta)
-    history = []
-    best = (-1.0, np.asarray(theta0, float), None)
-    start_hard = None
-    k, capped, t_first, stopped_by = 0, 0.0, None, "steps"
-    while True:
-        wall = time.perf_counter() - t0
-        if t_first is not None:
-            capped = time.perf_counter() - t_first
-        if steps is not None and k >= steps:
-            break
-        if budget_s is not None and capped >= budget_s:
-            stopped_by = "budget_s"
-            break
-        entry = {"step": k, "wall_s": wall}
-        frac = min(1.0, k / max(1, steps - 1)) if steps is not None else min(1.0, capped / budget_s)
-        if k % eval_every == 0 or (steps is not None and k == steps - 1):
-            h, mean, worst = _hard(theta, lin, X, plants, rig, t_final, dt, aggregate)
-            entry.update(train_hard=h, train_mean=mean, train_worst=worst)
-            if start_hard is None:
-                start_hard = h
-            if h > best[0]:
-                best = (h, np.asarray(theta, float), k)
-        widths = {name: float(a * (b / a) ** frac) for name, (a, b) in
-                  (("tau", tau), ("softness", softness), ("sat_width", sat_width))}
-        state.hyperparams["learning_rate"] = jnp.asarray(lr * (lr_end / lr) ** frac)
-        g, sur = f(theta, **widths)
-        entry["surrogate"] = float(sur)
-        history.append(entry)
-        if progress and "train_hard" in entry:
+    state = SearchState(theta, opt.init(theta), 0, time.perf_counter() - t0, None, [])
+
+    def record(step: Step) -> dict:
+        entry = {"step": step.step - 1, "wall_s": step.wall_before}
+        if step.scored is not None:
+            entry.update(train_hard=step.scored[0], **step.scored[1])
+        entry["surrogate"] = float(step.value)
+        return entry
+
+    def report(step: Step):
+        e, best = step.state.history[-1], step.state.best
+        if "train_hard" in e:
             of = f"/{steps}" if steps is not None else ""
-            print(f"  grad step {k}{of}: surrogate {entry['surrogate']:.4f}, hard {entry['train_hard']:.4f}, "
-                  f"best hard {best[0]:.4f} (step {best[2]}) ({wall:.0f} s)", file=sys.stderr, flush=True)
-        updates, state = opt.update(-g, state)  # ascent
-        theta = optax.apply_updates(theta, updates)
-        k += 1
-        if t_first is None:
-            t_first = time.perf_counter()  # the first step compiled: the cap counts from here
-    return {"method": "gradient (Adam, forward mode, straight-through quantiser)", "theta": best[1].tolist(),
-            "K": _gain(best[1], lin).tolist(), "steps": k, "steps_requested": steps, "budget_s": budget_s,
-            "stopped_by": stopped_by, "best_step": best[2], "wall_s": time.perf_counter() - t0,
-            "best_train_hard": best[0], "start_train_hard": start_hard, "improved": bool(best[2] not in (0, None)),
+            print(f"  grad step {e['step']}{of}: surrogate {e['surrogate']:.4f}, hard {e['train_hard']:.4f}, "
+                  f"best hard {best['train_hard']:.4f} (step {best['step']}) ({e['wall_s']:.0f} s)",
+                  file=sys.stderr, flush=True)
+
+    state, stopped_by = run_gradient(
+        problem, opt, state, steps=steps, budget_s=budget_s, score_every=eval_every, score_before=True, record=record,
+        hyperparams=lambda k, frac: {"learning_rate": jnp.asarray(lr * (lr_end / lr) ** frac)},
+        progress=report if progress else None)
+    best, history = state.best, state.history
+    return {"method": "gradient (Adam, forward mode, straight-through quantiser)", "theta": best["theta"],
+            "K": _gain(best["theta"], problem.lin).tolist(), "steps": state.step, "steps_requested": steps,
+            "budget_s": budget_s, "stopped_by": stopped_by, "best_step": best["step"],
+            "wall_s": time.perf_counter() - t0, "best_train_hard": best["train_hard"],
+            "start_train_hard": history[0]["train_hard"], "improved": bool(best["step"] != 0),
             "chosen_by": "the hard training aggregate (measured every eval_every steps)",
             "aggregate": aggregate.to_dict(), "lr": [lr, lr_end],
             "anneal": {"tau": list(tau), "softness": list(softness), "sat_width": list(sat_width)}, "history": history}
@@ -275,45 +292,29 @@ def run_robust_cmaes(theta0, X, plants, budget_s=None, rig=DEFAULT_RIG, *, evalu
     """CMA-ES on the hard ``aggregate`` of the same plants x starts, for at most ``evaluations`` scored
     candidates (the start, then whole generations of ``popsize``; deterministic), with ``budget_s`` as an
     optional wall-clock cap (alone, the only budget) that does not count the start's evaluation (which
-    compiles).  ``improved`` is ``False`` when the result is the start."""
+    compiles).  ``improved`` is ``False`` when the result is the start.  The loop is
+    :func:`ripjax.search.driver.run_zeroth_order` on :class:`RigProblem`."""
     _check_budget(budget_s, evaluations, "evaluations")
-    import cma
-
-    lin = linearize(nominal)  # K designed on the nominal plant (Table 1 by default)
     t0 = time.perf_counter()
+    problem = RigProblem(X, plants, rig, t_final=t_final, dt=dt, aggregate=aggregate, nominal=nominal)
+    state = ZerothState.start(np.asarray(theta0, float), problem.score(theta0), 0.0)
+    state = state._replace(wall_s=time.perf_counter() - t0)
 
-    def score(theta):
-        return _hard(theta, lin, X, plants, rig, t_final, dt, aggregate)
+    def record(st: ZerothState) -> dict:
+        return {"evals": st.evals, "wall_s": st.wall_s, "train_hard": st.score, **st.extras}
 
-    s0 = score(theta0)
-    t_first = time.perf_counter()  # the start's evaluation compiled: the cap counts from here
-    best_theta, best = np.asarray(theta0, float), s0
-    es = cma.CMAEvolutionStrategy(list(theta0), sigma0, {"popsize": popsize, "seed": seed, "verbose": -9})
-    evals, stopped_by = 1, "evaluations"
-    history = [{"evals": 1, "wall_s": time.perf_counter() - t0, "train_hard": s0[0], "train_mean": s0[1],
-                "train_worst": s0[2]}]
-    while True:
-        if evaluations is not None and evals + popsize > evaluations:
-            break
-        if budget_s is not None and time.perf_counter() - t_first >= budget_s:
-            stopped_by = "budget_s"
-            break
-        cands = es.ask()
-        vals = [score(c) for c in cands]
-        evals += len(cands)
-        es.tell(cands, [-v[0] for v in vals])
-        i = int(np.argmax([v[0] for v in vals]))
-        if vals[i][0] > best[0]:
-            best, best_theta = vals[i], np.asarray(cands[i], float)
-        history.append({"evals": evals, "wall_s": time.perf_counter() - t0, "train_hard": best[0],
-                        "train_mean": best[1], "train_worst": best[2]})
-        if progress:
-            of = f"/{evaluations}" if evaluations is not None else ""
-            print(f"  cma-es {evals}{of} evals: best {best[0]:.4f} ({history[-1]['wall_s']:.0f} s)",
-                  file=sys.stderr, flush=True)
-    return {"method": "CMA-ES (hard caught on the rig)", "theta": best_theta.tolist(),
-            "K": _gain(best_theta, lin).tolist(), "evals": evals, "evaluations": evaluations, "budget_s": budget_s,
-            "stopped_by": stopped_by, "wall_s": time.perf_counter() - t0,
-            "best_train_hard": best[0], "start_train_hard": s0[0], "improved": bool(best[0] > s0[0]),
-            "chosen_by": "the hard training aggregate", "aggregate": aggregate.to_dict(), "popsize": popsize,
-            "sigma0": sigma0, "seed": seed, "history": history}
+    def report(st: ZerothState):
+        of = f"/{evaluations}" if evaluations is not None else ""
+        print(f"  cma-es {st.evals}{of} evals: best {st.score:.4f} ({st.wall_s:.0f} s)", file=sys.stderr, flush=True)
+
+    state = state._replace(history=[record(state)])
+    state, stopped_by = run_zeroth_order(problem, CMASampler(theta0, sigma0, popsize, seed), state,
+                                         evaluations=evaluations, budget_s=budget_s, record=record,
+                                         progress=report if progress else None)
+    return {"method": "CMA-ES (hard caught on the rig)", "theta": np.asarray(state.theta, float).tolist(),
+            "K": _gain(state.theta, problem.lin).tolist(), "evals": state.evals, "evaluations": evaluations,
+            "budget_s": budget_s, "stopped_by": stopped_by, "wall_s": time.perf_counter() - t0,
+            "best_train_hard": state.score, "start_train_hard": state.start_score,
+            "improved": bool(state.score > state.start_score), "chosen_by": "the hard training aggregate",
+            "aggregate": aggregate.to_dict(), "popsize": popsize, "sigma0": sigma0, "seed": seed,
+            "history": state.history}
