@@ -12,7 +12,7 @@ measured separately (ahead-of-time ``lower().compile()``, which also fills the c
 then hits).  The tables go to stdout, the same numbers (and the raw ones) to JSON.
 
     python benchmarks/run.py --quick          # small sizes, a few minutes
-    python benchmarks/run.py                  # the full run (N up to 2^22, t_f up to 500 s)
+    python benchmarks/run.py                  # the full run (N up to 2^22, t_f up to 500 s): results/benchmarks/
     python benchmarks/run.py --out results.json
 
 The JAX workers are configured the way an entry point should configure JAX (the library never
@@ -34,6 +34,8 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+RESULTS = HERE.parent / "results" / "benchmarks"
+"""Where a run's results go (the committed ones: results.json and the full run's stdout, results_full_run.txt)."""
 sys.path.insert(0, str(HERE))
 
 from harness import HEADLINE_N, cores, spawn  # noqa: E402
@@ -167,7 +169,8 @@ def machine_info() -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small sizes, a few minutes")
-    ap.add_argument("--out", default=str(HERE / "results.json"), help="JSON output (default benchmarks/results.json)")
+    ap.add_argument("--out", default=str(RESULTS / "results.json"),
+                    help="JSON output (default results/benchmarks/results.json)")
     ap.add_argument("--devices", type=int, default=None, help="CPU devices for the JAX rows (default: core count)")
     ap.add_argument("--only", default=None, help="comma-separated job kinds to run (for development)")
     ap.add_argument("--from-json", default=None, help="print the tables of an earlier run's JSON (no measuring)")
@@ -227,6 +230,7 @@ def main(argv=None):
     out["wall_s"] = time.perf_counter() - t_start
     report.print_report(out)
     print(f"\nwall time {out['wall_s']:.0f} s; JSON: {args.out}")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1, default=float))
     return 0
 

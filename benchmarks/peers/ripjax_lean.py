@@ -1,7 +1,7 @@
 """A proposed JAX kernel for ripjax's MP sweep: the library's arithmetic with less work per step (issue #14).
 
-Measured against the library's kernel by ``benchmarks/scratch/kernel_variants.py`` and, side by side,
-in the benchmark table (the "ripjax lean kernel" rows).  It computes the same MP as
+Measured against the library's kernel by ``benchmarks/scratch/kernel_variants.py`` (in the git history,
+commit 3d0c9e0) and, side by side, in the benchmark table (the "ripjax lean kernel" rows).  It computes the same MP as
 :func:`ripjax.max_pendulum_angle` for ``u = -K x`` with no saturation; the differences are:
 
 1. specialised for that case: no ``x - x_ref`` (the library computes it at every stage, with
