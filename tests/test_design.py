@@ -11,20 +11,17 @@ import pytest
 
 import ripjax
 from ripjax.design.engine import (
-    DesignError,
     DesignSettings,
     Engine,
     Worker,
-    canonical_order,
     check_grid,
     check_poles,
-    clip_to_box,
-    merge_reals,
     parse_pole_text,
     pole_warnings,
-    split_pair,
 )
 from ripjax.design.testing import reference
+from ripjax.errors import InputError
+from ripjax.poles import canonical_order, clip_to_box, merge_reals, split_pair
 from ripjax.search.space import DesignBox
 
 
@@ -37,7 +34,7 @@ from ripjax.search.space import DesignBox
     ("x" * 600, "too long"),
 ])
 def test_bad_pole_text_gives_one_line(text, message):
-    with pytest.raises(DesignError, match=message):
+    with pytest.raises(InputError, match=message):
         parse_pole_text(text)
 
 
@@ -61,9 +58,9 @@ def test_canonical_order_and_structure_changes():
     # the other two poles are untouched and the polynomial keeps real coefficients
     assert np.allclose(np.sort(m[m.imag == 0].real), [-8, -2])
     assert np.allclose(np.poly(m).imag, 0)
-    with pytest.raises(DesignError, match="no complex pair"):
+    with pytest.raises(InputError, match="no complex pair"):
         split_pair(np.array([-1.0, -2, -3, -4]))
-    with pytest.raises(DesignError, match="two real poles"):
+    with pytest.raises(InputError, match="two real poles"):
         merge_reals(np.array([-1 + 1j, -1 - 1j, -2 + 1j, -2 - 1j]))
     near = split_pair(np.array([-0.5 + 2j, -0.5 - 2j, -3, -4]))  # c + q would be unstable: 1.5c, 0.5c
     assert np.all(near.real < 0)
@@ -76,9 +73,9 @@ def test_warnings_for_unstable_and_outside_the_box():
     assert any("Outside the design box" in w for w in pole_warnings([-0.5, -5, -1 + 3j, -1 - 3j], box))
     inside = clip_to_box([-0.5, -60, -1 + 70j, -1 - 70j], box)
     assert box.contains(inside)
-    with pytest.raises(DesignError):
+    with pytest.raises(InputError):
         check_poles([-1, -2, -3])
-    with pytest.raises(DesignError, match="finite"):
+    with pytest.raises(InputError, match="finite"):
         check_poles([np.nan, -2, -3, -4])
 
 
@@ -87,7 +84,7 @@ def test_grid_limits(n, ok):
     if ok:
         assert check_grid(n) == n
     else:
-        with pytest.raises(DesignError):
+        with pytest.raises(InputError):
             check_grid(n)
 
 

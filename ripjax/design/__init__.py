@@ -129,7 +129,7 @@ def serve(poles="C2", *, params=None, u_max=None, port: int = DEFAULT_PORT, open
 
     from .api import api_routes
     from .app import Registry, make_app
-    from .engine import DesignError, DesignSettings, Engine, Worker, check_grid, parse_pole_text
+    from .engine import DesignSettings, Engine, Worker, check_grid, parse_pole_text
 
     try:
         settings = DesignSettings(params=params or ripjax.PAPER_PARAMS, u_max=u_max, t_final=t_final, dt=dt,
@@ -138,7 +138,7 @@ def serve(poles="C2", *, params=None, u_max=None, port: int = DEFAULT_PORT, open
         grid = check_grid(grid)
         engine = Engine(settings)  # the plant's linearisation, float64 whatever the precision
         engine.gain(start)  # a plant on which the start cannot be placed: say why, before serving
-    except (DesignError, ValueError) as exc:
+    except ValueError as exc:  # InputError is a ValueError
         log(f"ripjax design: error: {exc}")
         return 2
     if port == 0:

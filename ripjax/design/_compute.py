@@ -20,25 +20,23 @@ import numpy as np
 import ripjax
 
 # --- internal imports (the layered layout): the only place the designer names ripjax's internals ---
-from ripjax.metrics import FAIL_ANGLE, settling_time, verdicts
+from ripjax.metrics import FAIL_ANGLE, axis_reach, settling_time, verdicts
 from ripjax.poles import resolve_poles
-from ripjax.search.gradient import SearchSettings, gain_from_theta, make_value_and_grad
+from ripjax.search.driver import SearchState, run_gradient
+from ripjax.search.gradient import IdealProblem, SearchSettings, gain_from_theta, make_value_and_grad
 from ripjax.search.problem import DEFAULT_REGION, RegionBox, sobol_states
 from ripjax.search.space import DEFAULT_BOX, DesignBox, poles_to_theta, theta_to_poles
 from ripjax.sharding import use_all_cpu_cores
-
-try:  # axis_reach is moving from ripjax.paper.experiments to ripjax.metrics
-    from ripjax.metrics import axis_reach
-except ImportError:
-    from ripjax.paper.experiments import axis_reach  # type: ignore[no-redef]
 
 __all__ = [
     "FAIL_ANGLE",
     "DEFAULT_BOX",
     "DEFAULT_REGION",
     "DesignBox",
+    "IdealProblem",
     "RegionBox",
     "SearchSettings",
+    "SearchState",
     "axis_reach",
     "evaluate_starts",
     "gain_from_theta",
@@ -48,6 +46,7 @@ __all__ = [
     "reach_line",
     "reach_from_held",
     "resolve_poles",
+    "run_gradient",
     "settling_time",
     "sobol_states",
     "theta_to_poles",

@@ -24,7 +24,8 @@ import uuid
 import numpy as np
 import tornado.web
 
-from .engine import CAUGHT, FELL, HELD, DesignError, check_grid, parse_pole_text
+from ..errors import InputError
+from .engine import CAUGHT, FELL, HELD, check_grid, parse_pole_text
 
 TIMEOUT_S = 120.0
 
@@ -80,7 +81,7 @@ class _Base(tornado.web.RequestHandler):
     def arg(self, name, default=None, limit=500):
         v = self.get_query_argument(name, default)
         if v is not None and len(v) > limit:
-            raise DesignError(f"the argument {name} is too long")
+            raise InputError(f"the argument {name} is too long")
         return v
 
     async def on_worker(self, fn):
@@ -98,7 +99,7 @@ class _Base(tornado.web.RequestHandler):
     async def guarded(self, coro_fn):
         try:
             await coro_fn()
-        except DesignError as exc:
+        except InputError as exc:
             self.reply({"error": str(exc)}, 400)
         except asyncio.TimeoutError:
             self.reply({"error": "the computation took too long"}, 503)
@@ -143,9 +144,9 @@ class ResponseHandler(_Base):
             try:
                 x0 = [float(v) for v in text.split(",")]
             except ValueError:
-                raise DesignError(f"x0 needs 4 comma-separated numbers, got {text!r}") from None
+                raise InputError(f"x0 needs 4 comma-separated numbers, got {text!r}") from None
             if len(x0) != 4 or not all(math.isfinite(v) for v in x0):
-                raise DesignError(f"x0 needs 4 comma-separated finite numbers, got {text!r}")
+                raise InputError(f"x0 needs 4 comma-separated finite numbers, got {text!r}")
             r = await self.on_worker(lambda: self.engine.response(poles, x0))
             self.reply({"K": [float(k) for k in r.K], "x0": x0, "held": r.held, "caught": r.caught, "mp": r.mp,
                         "peak_abs_u": r.peak_u, "settling_time": _finite(r.settling), "seconds": r.seconds})

@@ -20,6 +20,7 @@ import math
 import threading
 import uuid
 from functools import partial
+from importlib import resources
 from urllib.parse import urlencode
 
 import numpy as np
@@ -49,6 +50,8 @@ from bokeh.plotting import figure
 
 import ripjax
 
+from ..errors import InputError
+from ..poles import canonical_order, merge_reals, split_pair
 from .engine import (
     CAUGHT,
     FELL,
@@ -56,17 +59,13 @@ from .engine import (
     HELD,
     PLANES,
     STATE_LABELS,
-    DesignError,
-    Optimiser,
-    canonical_order,
     check_grid,
     check_poles,
-    merge_reals,
     parse_pole_text,
     plane_axes,
     pole_warnings,
-    split_pair,
 )
+from .optimiser import Optimiser
 
 COLORS = {FELL: "#d9d9d9", HELD: "#f2b134", CAUGHT: "#3a9d5d"}
 PAIR_COLOR, REAL_COLOR = "#1f5fbf", "#d9480f"
@@ -77,117 +76,25 @@ PLANE_TITLES = {"x1x2": "(x1, x2): the two angles", "x2x4": "(x2, x4): the pendu
 # --------------------------------------------------------------------------------------------------
 # browser-side code
 
-_JS_NEAREST = """
-function nearest(src, fig, x, y) {
-  const xr = fig.x_range, yr = fig.y_range;
-  const kx = fig.inner_width / (xr.end - xr.start), ky = fig.inner_height / (yr.end - yr.start);
-  let best = -1, bd = 1e9;
-  for (let i = 0; i < src.data.x.length; i++) {
-    const d = Math.hypot((src.data.x[i] - x) * kx, (src.data.y[i] - y) * ky);
-    if (d < bd) { bd = d; best = i; }
-  }
-  return bd <= 22 ? best : -1;
-}
-function fmt(v) { return (Math.abs(v) >= 10 ? v.toFixed(1) : v.toFixed(2)); }
-function relabel(d) {
-  for (let i = 0; i < d.x.length; i++) {
-    const im = d.y[i];
-    d.label[i] = d.kind[i] === 'real' ? fmt(d.x[i]) : fmt(d.x[i]) + (im >= 0 ? ' + ' : ' − ') + fmt(Math.abs(im)) + 'j';
-  }
-}
-"""
+def _static(name: str) -> str:
+    """A file of ``ripjax/design/static/`` (package data, in the wheel), without its comment header."""
+    text = resources.files("ripjax.design").joinpath("static", name).read_text(encoding="utf-8")
+    lines = text.splitlines(keepends=True)
+    while lines and lines[0].startswith(("//", "/*")):
+        lines.pop(0)
+    return "".join(lines)
 
-JS_PAN_START = _JS_NEAREST + """
-const i = nearest(src, fig, cb_obj.x, cb_obj.y);
-window._ripjax_drag = i >= 0 ? {i: i, last: 0} : null;
-if (i >= 0) { src.selected.indices = [i]; }
-"""
 
-JS_PAN = _JS_NEAREST + """
-const g = window._ripjax_drag;
-if (!g) { return; }
-const d = src.data, i = g.i;
-function snap(v) { const q = Math.abs(v) >= 10 ? 10 : 100; return Math.round(v * q) / q; }
-const x = snap(Math.max(-1000, Math.min(1000, cb_obj.x)));
-if (d.kind[i] === 'real') {
-  d.x[i] = x; d.y[i] = 0;
-} else {
-  const j = d.partner[i];
-  let y = snap(Math.max(-1000, Math.min(1000, cb_obj.y)));
-  if (Math.abs(y) < 0.01) { y = (y < 0 ? -0.01 : 0.01); }
-  d.x[i] = x; d.y[i] = y; d.x[j] = x; d.y[j] = -y;
-}
-relabel(d);
-src.change.emit();
-const now = Date.now();
-if (now - g.last > 150) {
-  g.last = now;
-  window._ripjax_seq = (window._ripjax_seq || 0) + 1;
-  const s = window._ripjax_seq;
-  src.data = Object.assign({}, d, {x: d.x.slice(), y: d.y.slice(), label: d.label.slice(), seq: [s, s, s, s],
-                                   dragging: [1, 1, 1, 1]});
-}
-"""
-
-JS_PAN_END = """
-const g = window._ripjax_drag;
-window._ripjax_drag = null;
-if (!g) { return; }
-const d = src.data;
-window._ripjax_seq = (window._ripjax_seq || 0) + 1;
-const s = window._ripjax_seq;
-src.data = Object.assign({}, d, {x: d.x.slice(), y: d.y.slice(), label: d.label.slice(), seq: [s, s, s, s],
-                                 dragging: [0, 0, 0, 0]});
-"""
-
-JS_TAP_SELECT = _JS_NEAREST + """
-const i = nearest(src, fig, cb_obj.x, cb_obj.y);
-src.selected.indices = i >= 0 ? [i] : [];
-"""
-
-JS_URL = """
-try { window.history.replaceState(null, '', window.location.pathname + '?' + cb_obj.text); } catch (e) {}
-"""
-
-JS_COPY = """
-const text = inp.value;
-function done(ok) { note.text = ok ? 'Copied: ' + text : 'Select the text above and copy it (the browser refused)'; }
-function fallback() {
-  const ta = document.createElement('textarea'); ta.value = text; document.body.appendChild(ta); ta.select();
-  let ok = false; try { ok = document.execCommand('copy'); } catch (e) {}
-  document.body.removeChild(ta); done(ok);
-}
-if (navigator.clipboard && window.isSecureContext) {
-  navigator.clipboard.writeText(text).then(() => done(true), fallback);
-} else { fallback(); }
-"""
-
-JS_DOWNLOAD_JSON = """
-const blob = new Blob([exp.text], {type: 'application/json'});
-const a = document.createElement('a');
-a.href = URL.createObjectURL(blob); a.download = 'ripjax_design.json';
-document.body.appendChild(a); a.click(); document.body.removeChild(a);
-"""
-
-JS_DOWNLOAD_PNG = """
-if (!cb_obj.text) { return; }
-const a = document.createElement('a');
-a.href = cb_obj.text; a.download = 'ripjax_design.png';
-document.body.appendChild(a); a.click(); document.body.removeChild(a);
-"""
-
-CSS = """
-.rj-h1 {font: 600 20px system-ui, sans-serif; margin: 0 0 2px 0;}
-.rj-sub {font: 13px system-ui, sans-serif; color: #444; max-width: 1100px;}
-.rj-box {font: 13px system-ui, sans-serif; line-height: 1.45;}
-.rj-err {color: #b00020; font: 13px system-ui, sans-serif;}
-.rj-warn {color: #8a5a00; background: #fff6e0; border-left: 3px solid #f2b134; padding: 3px 8px; margin: 2px 0;}
-.rj-info {color: #1b4b8a; background: #eaf2ff; border-left: 3px solid #1f5fbf; padding: 3px 8px; margin: 2px 0;}
-table.rj-num {border-collapse: collapse; font: 13px system-ui, sans-serif;}
-table.rj-num td {padding: 2px 10px 2px 0; vertical-align: top;}
-table.rj-num td.k {color: #555;}
-.rj-big {font-weight: 600; font-size: 15px;}
-"""
+_JS_NEAREST = "\n" + _static("nearest.js")
+JS_PAN_START = _JS_NEAREST + "\n" + _static("pan_start.js")
+JS_PAN = _JS_NEAREST + "\n" + _static("pan.js")
+JS_PAN_END = "\n" + _static("pan_end.js")
+JS_TAP_SELECT = _JS_NEAREST + "\n" + _static("tap_select.js")
+JS_URL = "\n" + _static("url.js")
+JS_COPY = "\n" + _static("copy.js")
+JS_DOWNLOAD_JSON = "\n" + _static("download_json.js")
+JS_DOWNLOAD_PNG = "\n" + _static("download_png.js")
+CSS = "\n" + _static("design.css")
 
 
 def _fmt(v: float) -> str:
@@ -242,9 +149,9 @@ def poles_from_columns(data) -> np.ndarray:
         y = [float(v) for v in data["y"]]
         kind = [str(k) for k in data["kind"]]
     except (KeyError, TypeError, ValueError):
-        raise DesignError("the page sent malformed pole data") from None
+        raise InputError("the page sent malformed pole data") from None
     if not (len(x) == len(y) == len(kind) == 4):
-        raise DesignError("the page sent malformed pole data (need 4 poles)")
+        raise InputError("the page sent malformed pole data (need 4 poles)")
     p = np.array([complex(a, 0.0 if k == "real" else b) for a, b, k in zip(x, y, kind, strict=True)])
     return check_poles(p)
 
@@ -369,7 +276,7 @@ class DesignPage:
         if text is not None:
             try:
                 self.poles = parse_pole_text(text, self.settings.optimized_path)
-            except DesignError as exc:
+            except InputError as exc:
                 errs.append(f"The link's poles were not usable ({exc}); showing the default set instead.")
         plane = get("plane")
         if plane is not None:
@@ -381,7 +288,7 @@ class DesignPage:
         if grid is not None:
             try:
                 self.n = check_grid(grid[:12])
-            except DesignError as exc:
+            except InputError as exc:
                 errs.append(f"{exc}; using {self.n} x {self.n}.")
         x0 = get("x0")
         if x0 is not None:
@@ -408,8 +315,45 @@ class DesignPage:
         return Div(stylesheets=[self._css], **kw)
 
     def _build(self):
-        s = self.settings
+        """The page: one builder per panel, then the layout (the s-plane and its controls on the left, the
+        region map and the time response on the right)."""
         self._css = InlineStyleSheet(css=CSS)
+        head = self._build_header()
+        sp = self._build_splane()
+        pole_rows, b_fit = self._build_pole_controls()
+        export_row = self._build_export(b_fit)
+        self._build_optimiser()
+        self.numbers = self._div(text="<i>computing…</i>", name="numbers", sizing_mode="stretch_width")
+        rm = self._build_region_map()
+        ra, ru = self._build_response()
+        left = column(
+            sp,
+            *pole_rows,
+            export_row,
+            self.copy_note,
+            self._div(text="<b class='rj-box'>Numbers</b>"),
+            self.numbers,
+            row(self.b_opt, self.b_stop, self.opt_seconds),
+            self.opt_progress,
+            self.export, self.png, self.url,
+            sizing_mode="stretch_width",
+        )
+        right = column(
+            row(self.plane_sel, self.grid_sel, column(self._div(text="<span class='rj-box'>Paper's boundaries</span>"),
+                                                      self.overlay_box)),
+            rm,
+            ra,
+            ru,
+            sizing_mode="stretch_width",
+        )
+        self.layout = column(head, self.tabs_note, self.status, self.messages, row(left, right,
+                             sizing_mode="stretch_width"), sizing_mode="stretch_width")
+        self._update_plane_view()
+        self._fit_view(only_if_outside=True)
+
+    def _build_header(self):
+        """The title, and the status, other-tabs and message lines."""
+        s = self.settings
         head = self._div(text="<div class='rj-h1'>ripjax design · pole placement for the rotary inverted pendulum</div>"
                    "<div class='rj-sub'>Drag the closed-loop poles (blue: complex pairs, orange: real). "
                    "The map shows, for starts over a plane of initial states, whether the nonlinear loop "
@@ -420,8 +364,11 @@ class DesignPage:
         self.status = self._div(text="starting…", name="status", sizing_mode="stretch_width")
         self.tabs_note = self._div(text="", name="tabs_note", sizing_mode="stretch_width")
         self.messages = self._div(text="", name="messages", sizing_mode="stretch_width")
+        return head
 
-        # s-plane
+    def _build_splane(self):
+        """The s-plane: the design box, the open-loop poles and the draggable closed-loop poles."""
+        s = self.settings
         self.poles_src = ColumnDataSource(pole_columns(self.poles), name="poles_src")
         wheel = WheelZoomTool()
         sp = figure(title="s-plane (Re p, Im p): closed-loop poles", height=360, sizing_mode="stretch_width",
@@ -458,7 +405,10 @@ class DesignPage:
         sp.js_on_event(Tap, CustomJS(args=args, code=JS_TAP_SELECT))
         self.poles_src.on_change("data", self._on_poles_data)
         self.splane = sp
+        return sp
 
+    def _build_pole_controls(self):
+        """The pole box and the buttons that change the set (C1, C2, split, merge); ``(rows, fit button)``."""
         self.pole_input = TextInput(title="Poles: C1, C2, optimized:NAME, or four numbers such as -1,-5,-1+3j,-1-3j",
                                     value=pole_text(self.poles), name="pole_input",
                                     sizing_mode="stretch_width")
@@ -473,8 +423,10 @@ class DesignPage:
         self.b_merge.on_click(partial(self._structure, merge_reals))
         b_fit = Button(label="Fit view", width=80)
         b_fit.on_click(self._fit_view)
+        return [self.pole_input, self.pole_error, row(b_c1, b_c2, self.b_split, self.b_merge)], b_fit
 
-        # export
+    def _build_export(self, b_fit):
+        """Copy, JSON and PNG downloads, and the hidden Divs the browser reads (export, png, url)."""
         self.copy_note = self._div(text="", name="copy_note")
         b_copy = Button(label="Copy poles", width=95, name="copy")
         b_copy.js_on_click(CustomJS(args=dict(inp=self.pole_input, note=self.copy_note), code=JS_COPY))
@@ -487,8 +439,10 @@ class DesignPage:
         b_png.on_click(self._request_png)
         self.url = self._div(text="", visible=False, name="url")
         self.url.js_on_change("text", CustomJS(code=JS_URL))
+        return row(b_fit, b_copy, b_json, b_png)
 
-        # optimiser
+    def _build_optimiser(self):
+        """The optimiser panel ("Optimise from here"): start, stop, how long, and its progress line."""
         self.b_opt = Button(label="Optimise from here", button_type="success", width=160, name="optimise")
         self.b_stop = Button(label="Stop", button_type="danger", width=70, disabled=True, name="stop")
         self.opt_seconds = Select(title="", value="5", options=[(v, f"for {v} s") for v in OPT_SECONDS], width=90,
@@ -499,9 +453,9 @@ class DesignPage:
         self.b_opt.on_click(self._start_optimiser)
         self.b_stop.on_click(self._stop_optimiser)
 
-        self.numbers = self._div(text="<i>computing…</i>", name="numbers", sizing_mode="stretch_width")
-
-        # region map
+    def _build_region_map(self):
+        """The region map of the chosen plane, the paper's boundaries and the marked start, with its selectors."""
+        s = self.settings
         (ix, xlo, xhi), (iy, ylo, yhi) = plane_axes(self.plane, s.region)
         self.map_src = ColumnDataSource({"image": [np.zeros((2, 2), dtype=np.float32)], "x": [xlo], "y": [ylo],
                                          "dw": [xhi - xlo], "dh": [yhi - ylo]}, name="map_src")
@@ -540,8 +494,11 @@ class DesignPage:
         self.plane_sel.on_change("value", self._on_plane)
         self.grid_sel.on_change("value", self._on_grid)
         self.overlay_box.on_change("active", self._on_overlays)
+        return rm
 
-        # time response
+    def _build_response(self):
+        """The time response from the marked start: the two angles and the voltage."""
+        s = self.settings
         self.traj_src = ColumnDataSource({"t": [], "x1": [], "x2": [], "u": []}, name="traj_src")
         ra = figure(title="Time response from the marked start", height=210, sizing_mode="stretch_width",
                     x_range=Range1d(0, s.t_final), tools=[SaveTool()], toolbar_location="above", name="resp_angles")
@@ -566,32 +523,7 @@ class DesignPage:
         ru.xaxis.axis_label, ru.yaxis.axis_label = "t [s]", "V"
         self.resp_angles, self.resp_u = ra, ru
 
-        left = column(
-            sp,
-            self.pole_input,
-            self.pole_error,
-            row(b_c1, b_c2, self.b_split, self.b_merge),
-            row(b_fit, b_copy, b_json, b_png),
-            self.copy_note,
-            self._div(text="<b class='rj-box'>Numbers</b>"),
-            self.numbers,
-            row(self.b_opt, self.b_stop, self.opt_seconds),
-            self.opt_progress,
-            self.export, self.png, self.url,
-            sizing_mode="stretch_width",
-        )
-        right = column(
-            row(self.plane_sel, self.grid_sel, column(self._div(text="<span class='rj-box'>Paper's boundaries</span>"),
-                                                      self.overlay_box)),
-            rm,
-            ra,
-            ru,
-            sizing_mode="stretch_width",
-        )
-        self.layout = column(head, self.tabs_note, self.status, self.messages, row(left, right,
-                             sizing_mode="stretch_width"), sizing_mode="stretch_width")
-        self._update_plane_view()
-        self._fit_view(only_if_outside=True)
+        return ra, ru
 
     # -- helpers --------------------------------------------------------------------------------
     def _next_tick(self, fn, *args):
@@ -797,7 +729,7 @@ class DesignPage:
             return
         try:
             p = poles_from_columns(new)
-        except DesignError as exc:
+        except InputError as exc:
             self.pole_error.text = f"<span class='rj-err'>{exc}</span>"
             self._write_poles()
             return
@@ -810,7 +742,7 @@ class DesignPage:
     def _set_poles_from_text(self, text):
         try:
             p = parse_pole_text(text, self.settings.optimized_path)
-        except DesignError as exc:
+        except InputError as exc:
             self.pole_error.text = f"<span class='rj-err' data-error='1'>✗ {exc}</span>"
             return
         self._new_poles(p)
@@ -826,7 +758,7 @@ class DesignPage:
         index = int(idx[0]) if idx else None
         try:
             p = op(self.poles, index)
-        except DesignError as exc:
+        except InputError as exc:
             self.pole_error.text = f"<span class='rj-err'>✗ {exc}</span>"
             return
         self.poles_src.selected.indices = []
@@ -871,7 +803,7 @@ class DesignPage:
     def _on_grid(self, attr, old, new):
         try:
             self.n = check_grid(new)
-        except DesignError as exc:
+        except InputError as exc:
             self._set_messages([str(exc)])
             return
         self._update_plane_view()

@@ -10,8 +10,8 @@ One :class:`Engine` per server, shared by every browser tab:
 * :class:`Worker` is the single compute thread.  Jobs are keyed (tab, kind): a new job replaces a
   waiting one with the same key, so while a pole is dragged only the latest position is computed
   (debouncing), and time responses go before region maps.
-* :class:`Optimiser` runs the library's gradient search step (``make_value_and_grad``) in its own
-  thread, for a few seconds, stoppable between steps.
+* :class:`~ripjax.design.optimiser.Optimiser` (its own module) runs the library's gradient search on the
+  search driver in its own thread, for a few seconds, stoppable between steps.
 
 Nothing here touches JAX's global configuration; the entry point does that.
 """
@@ -31,6 +31,7 @@ import ripjax
 
 from ..errors import InputError
 from ..place import check_pole_set
+from ..poles import canonical_order
 from . import _compute as cp
 
 PLANES = {
@@ -49,12 +50,6 @@ MAX_POLE_MAGNITUDE = 1000.0
 """Poles faster than this are refused: the RK4 step of 1 ms would not resolve the closed loop."""
 
 FELL, HELD, CAUGHT = 0, 1, 2
-
-
-
-
-class DesignError(ValueError):
-    """A user error with a one-line message for the page or the terminal."""
 
 
 @dataclass(frozen=True)
@@ -86,46 +81,29 @@ def check_poles(poles) -> np.ndarray:
     try:
         p = np.asarray(poles, dtype=np.complex128).ravel()
     except (TypeError, ValueError, OverflowError):
-        raise DesignError("poles must be numbers") from None
+        raise InputError("poles must be numbers") from None
     if p.size != 4:
-        raise DesignError(f"expected 4 poles, got {p.size}")
+        raise InputError(f"expected 4 poles, got {p.size}")
     if not np.all(np.isfinite(p)):
-        raise DesignError("poles must be finite numbers")
-    try:
-        p = check_pole_set(p, 4)  # the library's one pole-set validation
-    except InputError as exc:
-        raise DesignError(str(exc)) from None
+        raise InputError("poles must be finite numbers")
+    p = check_pole_set(p, 4)  # the library's one pole-set validation
     big = float(np.abs(p).max())
     if big > MAX_POLE_MAGNITUDE:
-        raise DesignError(f"a pole of magnitude {big:.4g} is too fast for the 1 ms RK4 step: keep |p| <= "
+        raise InputError(f"a pole of magnitude {big:.4g} is too fast for the 1 ms RK4 step: keep |p| <= "
                           f"{MAX_POLE_MAGNITUDE:g}")
     return canonical_order(p)
-
-
-def canonical_order(p) -> np.ndarray:
-    """Pairs first (upper member, then its conjugate, slow pairs first), then the real poles, slow first."""
-    p = np.asarray(p, dtype=np.complex128)
-    upper = sorted([z for z in p if z.imag > 0], key=lambda z: (-z.real, z.imag))
-    reals = sorted([complex(z.real, 0.0) for z in p if z.imag == 0], key=lambda z: -z.real)
-    lower = [z for z in p if z.imag < 0]
-    out = []
-    for z in upper:
-        j = int(np.argmin([abs(q - np.conj(z)) for q in lower]))
-        out += [z, complex(z.real, -z.imag)]
-        lower.pop(j)
-    return np.array(out + reals, dtype=np.complex128)
 
 
 def parse_pole_text(text: str, optimized_path=None) -> np.ndarray:
     """Whatever the CLI's ``--poles`` accepts (C1, C2, optimized:NAME, four numbers)."""
     if not isinstance(text, str):
-        raise DesignError("poles must be given as text")
+        raise InputError("poles must be given as text")
     if len(text) > 500:
-        raise DesignError("the pole text is too long (more than 500 characters)")
+        raise InputError("the pole text is too long (more than 500 characters)")
     try:
         ps = cp.resolve_poles(text, optimized_path=optimized_path)
     except ValueError as exc:
-        raise DesignError(str(exc).splitlines()[0]) from None
+        raise InputError(str(exc).splitlines()[0]) from None
     return check_poles(ps.poles)
 
 
@@ -142,63 +120,13 @@ def pole_warnings(p, box: cp.DesignBox) -> list[str]:
     return out
 
 
-def split_pair(p, index=None) -> np.ndarray:
-    """Turn one complex pair into two real poles (the pair of ``index``, else the one nearest the axis).
-
-    A pair ``c +/- iq`` becomes ``c +/- q`` (the search space's continuation through ``q = 0``); if
-    that would put a pole at Re >= 0, the two go to ``1.5 c`` and ``0.5 c`` instead.
-    """
-    p = canonical_order(p)
-    pairs = [i for i in range(4) if p[i].imag > 0]
-    if not pairs:
-        raise DesignError("there is no complex pair to split: all four poles are real")
-    if index is not None and 0 <= index < 4 and p[index].imag != 0:
-        z = p[index] if p[index].imag > 0 else np.conj(p[index])
-        i = min(pairs, key=lambda k: abs(p[k] - z))
-    else:
-        i = min(pairs, key=lambda k: p[k].imag)
-    c, q = p[i].real, p[i].imag
-    a, b = (c - q, c + q) if c + q < -0.05 else (1.5 * c, 0.5 * c)
-    rest = [z for k, z in enumerate(p) if k not in (i, i + 1)]
-    return canonical_order(np.array(rest + [complex(a, 0), complex(b, 0)]))
-
-
-def merge_reals(p, index=None) -> np.ndarray:
-    """Turn two real poles into a complex pair: ``a, b`` -> ``(a+b)/2 +/- i |a-b|/2`` (1 if a = b).
-
-    The two are the real pole ``index`` and its nearest real neighbour, else the closest two reals.
-    """
-    p = canonical_order(p)
-    reals = [i for i in range(4) if p[i].imag == 0]
-    if len(reals) < 2:
-        raise DesignError("need two real poles to merge into a pair")
-    if index is not None and index in reals:
-        j = min((k for k in reals if k != index), key=lambda k: abs(p[k] - p[index]))
-        i = index
-    else:
-        i, j = min(itertools.combinations(reals, 2), key=lambda ij: abs(p[ij[0]] - p[ij[1]]))
-    a, b = p[i].real, p[j].real
-    c, q = 0.5 * (a + b), 0.5 * abs(a - b)
-    q = q if q > 1e-6 else 1.0
-    rest = [z for k, z in enumerate(p) if k not in (i, j)]
-    return canonical_order(np.array(rest + [complex(c, q), complex(c, -q)]))
-
-
-def clip_to_box(p, box: cp.DesignBox) -> np.ndarray:
-    """The nearest conjugate-closed set inside ``box`` (component-wise clip)."""
-    p = np.asarray(p, dtype=np.complex128)
-    re = np.clip(p.real, box.re_min, box.re_max)
-    im = np.clip(p.imag, -box.im_max, box.im_max)
-    return canonical_order(re + 1j * im)
-
-
 # --------------------------------------------------------------------------------------------------
 # the engine
 
 
 def plane_axes(plane: str, region: cp.RegionBox):
     if plane not in PLANES:
-        raise DesignError(f"unknown plane {plane!r}; choose one of {', '.join(PLANES)}")
+        raise InputError(f"unknown plane {plane!r}; choose one of {', '.join(PLANES)}")
     i, j = PLANES[plane]
     return (i, region.lower[i], region.upper[i]), (j, region.lower[j], region.upper[j])
 
@@ -207,12 +135,12 @@ def check_grid(n) -> int:
     try:
         n = int(n)
     except (TypeError, ValueError):
-        raise DesignError(f"the grid size must be a whole number, got {n!r}") from None
+        raise InputError(f"the grid size must be a whole number, got {n!r}") from None
     if n > MAX_GRID:
-        raise DesignError(f"a {n} x {n} grid is too large: at most {MAX_GRID} x {MAX_GRID} "
+        raise InputError(f"a {n} x {n} grid is too large: at most {MAX_GRID} x {MAX_GRID} "
                           f"({MAX_GRID ** 2} closed loops per update)")
     if n < MIN_GRID:
-        raise DesignError(f"a {n} x {n} grid is too small: at least {MIN_GRID} x {MIN_GRID}")
+        raise InputError(f"a {n} x {n} grid is too small: at least {MIN_GRID} x {MIN_GRID}")
     return n
 
 
@@ -266,10 +194,8 @@ class Engine:
 
         self.settings = s = settings
 
-        try:  # float64 whatever the working precision (a float32 jacfwd of a small plant is NaN)
-            self.A64, self.B64 = plant_matrices(s.params)
-        except InputError as exc:
-            raise DesignError(str(exc)) from None
+        # float64 whatever the working precision (a float32 jacfwd of a small plant is NaN)
+        self.A64, self.B64 = plant_matrices(s.params)
         self.A, self.B = self.A64, self.B64
         self.open_loop = np.linalg.eigvals(self.A64)
         self.sobol = cp.sobol_states(s.n_sobol, s.region, seed=0)
@@ -286,9 +212,9 @@ class Engine:
         try:  # concrete: NumPy float64 and checked, whatever the working precision (ripjax.place)
             K = np.asarray(ripjax.place(self.A64, self.B64, p), dtype=np.float64)
         except InputError as exc:
-            raise DesignError(str(exc).splitlines()[0]) from None
+            raise InputError(str(exc).splitlines()[0]) from None
         if not np.all(np.isfinite(K)):
-            raise DesignError("pole placement gave a non-finite gain for these poles")
+            raise InputError("pole placement gave a non-finite gain for these poles")
         return K
 
     # -- batches -------------------------------------------------------------------------------
@@ -347,7 +273,7 @@ class Engine:
         K = self.gain(p)
         x0 = np.asarray(x0, dtype=np.float64).ravel()
         if x0.shape != (4,) or not np.all(np.isfinite(x0)):
-            raise DesignError("the start needs 4 finite numbers x1, x2, x3, x4")
+            raise InputError("the start needs 4 finite numbers x1, x2, x3, x4")
         t, x, u = cp.trajectory(K, x0, params=s.params, u_max=s.u_max, t_final=s.t_final, dt=s.dt)
         v = cp.verdicts(K, x0[None], params=s.params, u_max=s.u_max, t_final=s.t_final, dt=s.dt)
         held, caught, mp = bool(v.held[0]), bool(v.caught[0]), float(v.mp[0])
@@ -458,109 +384,3 @@ class Worker:
                 job.done(result, error)
             except Exception:  # noqa: BLE001 - a closed tab must not kill the worker
                 pass
-
-
-# --------------------------------------------------------------------------------------------------
-# "optimise from here"
-
-
-class Optimiser:
-    """The gradient search (Adam on the search space's theta, the library's value-and-grad step) from the
-    current poles, for ``seconds`` or until :meth:`stop`, in its own thread.
-
-    ``progress(info)`` is called after every step with ``info = {"step", "elapsed", "poles" (current
-    iterate), "best_poles", "best_caught", "start_caught", "numbers" (of the iterate), "phase", "done"}``.
-    The set reported at the end is the best iterate by the caught fraction on the engine's Sobol set,
-    the start included, so the caught fraction never decreases.
-    """
-
-    _compiled: dict = {}
-    _compile_lock = threading.Lock()
-
-    def __init__(self, engine: Engine):
-        self.engine = engine
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
-    def stop(self):
-        self._stop.set()
-
-    def _settings(self):
-        s = self.engine.settings
-        return cp.SearchSettings(init="C2", u_max=s.u_max, steps=40, lr=s.opt_lr, n_train=s.opt_n_train,
-                                 t_final=s.t_final, dt=s.dt, box=s.box, region=s.region, params=s.params)
-
-    def step_function(self):
-        """``(settings, vg)``: the jitted forward-mode value-and-grad of the surrogate (compiled once)."""
-        import jax.numpy as jnp
-
-        key = id(self.engine)
-        with Optimiser._compile_lock:
-            if key not in Optimiser._compiled:
-                st = self._settings()
-                dtype = jnp.result_type(float)
-                X = jnp.asarray(cp.sobol_states(st.n_train, st.region, seed=st.train_seed), dtype)
-                vg = cp.make_value_and_grad(st, X)
-                theta = jnp.asarray(cp.poles_to_theta(ripjax.C2, st.box), dtype)
-                vg(theta, *(jnp.asarray(v, dtype) for v in st.schedule(0)))  # compile now
-                Optimiser._compiled[key] = (st, vg)
-            return Optimiser._compiled[key]
-
-    def start(self, poles, seconds: float, progress) -> None:
-        if self.running:
-            raise DesignError("the optimiser is already running")
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, args=(np.asarray(poles), float(seconds), progress),
-                                        name="ripjax-design-optimiser", daemon=True)
-        self._thread.start()
-
-    def _run(self, poles, seconds, progress):
-        import jax
-        import jax.numpy as jnp
-        import optax
-
-        eng = self.engine
-        info = {"step": 0, "elapsed": 0.0, "phase": "starting", "done": False, "error": None}
-        try:
-            box = eng.settings.box
-            p0 = clip_to_box(poles, box)
-            _, n0 = eng.numbers(poles)
-            best_p, best_c = np.asarray(poles), n0["caught_fraction"]
-            info.update(poles=p0, best_poles=best_p, best_caught=best_c, start_caught=best_c, numbers=n0)
-            if not (Optimiser._compiled.get(id(eng))):
-                info["phase"] = "compiling the gradient (first time only)"
-                progress(dict(info))
-            st, vg = self.step_function()
-            dtype = jnp.result_type(float)
-            theta = jnp.asarray(cp.poles_to_theta(p0, box), dtype)
-            opt = optax.adam(st.lr)
-            opt_state = opt.init(theta)
-            t0 = time.perf_counter()
-            k = 0
-            info["phase"] = "optimising"
-            while not self._stop.is_set() and time.perf_counter() - t0 < seconds:
-                grad, _ = vg(theta, *(jnp.asarray(v, dtype) for v in st.schedule(min(k, st.steps - 1))))
-                grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
-                updates, opt_state = opt.update(-grad, opt_state, theta)
-                theta = optax.apply_updates(theta, updates)
-                jax.block_until_ready(theta)
-                k += 1
-                # rounded to 1e-3 (readable pole strings); the numbers are those of the rounded set
-                p = cp.theta_to_poles(np.asarray(theta, dtype=np.float64), box)
-                p = clip_to_box(np.round(p.real, 3) + 1j * np.round(p.imag, 3), box)
-                _, nums = eng.numbers(p)
-                if nums["caught_fraction"] > best_c:
-                    best_p, best_c = p, nums["caught_fraction"]
-                info.update(step=k, elapsed=time.perf_counter() - t0, poles=p, numbers=nums,
-                            best_poles=best_p, best_caught=best_c)
-                progress(dict(info))
-            info["phase"] = "stopped" if self._stop.is_set() else "finished"
-        except Exception as exc:  # noqa: BLE001 - reported on the page
-            info["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-            info["phase"] = "failed"
-        info["done"] = True
-        progress(dict(info))
