@@ -576,3 +576,34 @@ def test_3_the_designer_page_takes_the_near_real_set_from_the_link_and_the_box(m
         while (worker.pending() or worker.busy) and time.monotonic() < deadline:
             time.sleep(0.05)
         worker.stop()
+
+
+@pytest.mark.slow
+def test_9_a_real_optimize_process_exits_143_on_sigterm(tmp_path):
+    """The process itself (``--rig``; the in-process test above covers all four searches): SIGTERM once the
+    search is under way (its first progress line on stderr)."""
+    argv = ["--rig", "default", "--method", "cmaes", "--evaluations", "400", "--plants", "2", "--n-train", "16",
+            "--n-validation", "16", "--validation-plants", "2"]
+    import subprocess
+    import sys
+
+    env = dict(os.environ, RIPJAX_CACHE_DIR="off", PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "ripjax.cli", "optimize", *argv, "--t-final", "0.5", "--float32",
+                             "--progress", "--out", "o.json"], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        seen = ""
+        while time.monotonic() < deadline and proc.poll() is None:
+            seen += proc.stderr.read(1)
+            if "optimize" in seen and ("\r" in seen or "\n" in seen.split("optimize", 1)[1]):
+                break
+        time.sleep(0.3)  # into the search (compiling or stepping: either way the handler must give 143)
+        proc.send_signal(signal.SIGTERM)
+        rest = proc.communicate(timeout=120)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 143, seen + rest
+    assert not (tmp_path / "o.json").exists()
