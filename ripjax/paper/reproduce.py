@@ -27,10 +27,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from .. import __version__
+from .._version import version
 from ..closed_loop import Trajectory, simulate
 from ..linearize import controllability_rank, linearize, open_loop_poles
-from ..metrics import FAIL_ANGLE, axis_reach, axis_states, settling_time
+from ..metrics import FAIL_ANGLE, axis_states, reach_from_mask, settling_time, verdicts
 from ..params import PAPER_PARAMS, Params
 from . import printed as paper
 from .experiments import ExperimentResult, paper_gains, run_experiment
@@ -229,7 +229,7 @@ def compute_reproduction(*, params: Params = PAPER_PARAMS, dt: float = 1e-3, t_f
     """Run the whole reproduction and return it as data (five ``progress(message)`` steps)."""
     step = progress or (lambda msg: None)
     settings = {
-        "ripjax_version": __version__,
+        "ripjax_version": version(),
         "jax_version": jax.__version__,
         "precision": "float64" if jax.config.jax_enable_x64 else "float32",
         "machine": _cpu_name(),
@@ -246,22 +246,36 @@ def compute_reproduction(*, params: Params = PAPER_PARAMS, dt: float = 1e-3, t_f
         experiments[number] = run_experiment(number, gains, params=params, t_final=t_final, dt=dt)
 
     step("boundaries at 1 mrad resolution")
-    kw = dict(params=params, t_final=t_final, dt=dt)
-    reach = {}
-    for n, K in gains.items():
-        reach[n] = {
-            "x2": axis_reach(K, "x2", d_max=1.5, **kw),
-            "x2_u_max_10": axis_reach(K, "x2", d_max=1.5, u_max=10.0, **kw),
-            "x1": axis_reach(K, "x1", d_max=math.pi, resolution=1e-2, **kw),
-            "x2_caught": axis_reach(K, "x2", d_max=1.5, criterion="caught", **kw),
-            "x1_caught": axis_reach(K, "x1", d_max=math.pi, resolution=1e-2, criterion="caught", **kw),
-        }
+    reach = {n: _reaches(K, params, t_final, dt) for n, K in gains.items()}
 
     step("responses (Figs. 12 and 14)")
     responses, settle = _responses(gains, params, t_final, dt)
     rep = Reproduction(settings, lin, gains, experiments, reach, responses, settle)
     rep.claims = paper_claims(rep)
     return rep
+
+
+def _axis_grid(d_max: float, resolution: float) -> np.ndarray:
+    """The grid of :func:`ripjax.metrics.axis_reach`: spacing at most ``resolution`` over ``[0, d_max]``."""
+    return np.linspace(0.0, d_max, int(np.ceil(d_max / resolution)) + 1)
+
+
+def _reaches(K, params: Params, t_final: float, dt: float) -> dict:
+    """The five axis reaches of one controller (``x2`` to 1.5 rad at 1 mrad, ``x1`` to pi at 10 mrad; held
+    and caught; held at 10 V) on the grids of :func:`~ripjax.metrics.axis_reach`, from two batched
+    verdicts calls instead of five: held and caught of both axes come from one run of every start."""
+    d2, d1 = _axis_grid(1.5, 1e-3), _axis_grid(math.pi, 1e-2)
+    blocks = [axis_states("x2", d2), axis_states("x2", -d2), axis_states("x1", d1), axis_states("x1", -d1)]
+    cuts = np.cumsum([0] + [len(b) for b in blocks])
+    v = verdicts(K, np.concatenate(blocks), params=params, t_final=t_final, dt=dt)
+    held, caught = np.asarray(v.held), np.asarray(v.caught)
+
+    def reach(ok, first, d):
+        return reach_from_mask(ok[cuts[first]:cuts[first + 1]], ok[cuts[first + 1]:cuts[first + 2]], d)
+
+    v10 = verdicts(K, np.concatenate(blocks[:2]), params=params, t_final=t_final, dt=dt, u_max=10.0)
+    return {"x2": reach(held, 0, d2), "x2_u_max_10": reach(np.asarray(v10.held), 0, d2), "x1": reach(held, 2, d1),
+            "x2_caught": reach(caught, 0, d2), "x1_caught": reach(caught, 2, d1)}
 
 
 def _mp_at(res: ExperimentResult, name: str, d: float) -> float:
