@@ -148,8 +148,8 @@ def _number(name, v) -> float:
 
 
 def check_rig(values: dict) -> dict:
-    """The one rig-profile validator (:class:`RigProfile`, :func:`load_rig`, the CLI's ``--rig`` and the
-    designer all pass through it): ``values`` (any of the keys of :class:`RigProfile`) checked against
+    """The one rig-profile validator (:class:`RigProfile`, :func:`load_rig` and so the CLI's ``--rig`` all pass
+    through it; the designer has no rig): ``values`` (any of the keys of :class:`RigProfile`) checked against
     :data:`RIG_LIMITS` and returned as plain Python numbers; a one-line :class:`InputError` otherwise."""
     out = dict(values)
     unknown = [k for k in out if k not in _KEYS and k != "tolerances"]
