@@ -2,8 +2,10 @@
 loop": ``ClosedLoop``/``make_loop``, ``metrics.mp_batch``).
 
 The public API (``ripjax.max_pendulum_angle``, ``ripjax.place``, ``ripjax.linearize``, ``ripjax.C2``,
-``ripjax.PAPER_PARAMS``) is imported directly where it is used; what is below is not public and moves
-with the core, so that a change there is one edit here.
+``ripjax.PAPER_PARAMS``) is imported directly where it is used; the search's names come from its public
+face (``ripjax.search``).  What is below from the core is not public and moves with it, so that a change
+there is one edit here: the closed loop's ``make_loop`` and ``mp_batch`` kernels, the model's constants,
+and, for the investigations of docs/benchmarks.md only, the private RK4 step and ``sincos`` coefficients.
 """
 
 # ruff: noqa: F401
@@ -11,9 +13,15 @@ from ripjax import sharding
 from ripjax.closed_loop import BLOWUP, FREEZE_ANGLE, make_loop
 from ripjax.metrics import mp_batch
 from ripjax.model import model_constants
-from ripjax.search import space, surrogate
-from ripjax.search.gradient import SearchSettings, gain_from_theta, make_value_and_grad
-from ripjax.search.problem import sobol_states
+from ripjax.search import (  # the search layer's public face
+    SearchSettings,
+    gain_from_theta,
+    make_value_and_grad,
+    robust_mean_gradient,
+    sobol_states,
+    space,
+    surrogate_batch,
+)
 
 
 def rk4_tuple(f, x, dt):
@@ -60,7 +68,6 @@ def search_objective(settings):
     import jax.numpy as jnp
 
     import ripjax
-    from ripjax.search.gradient import robust_mean_gradient
 
     s, sc = settings, settings.surrogate
     lin = ripjax.linearize(s.params)
@@ -70,7 +77,7 @@ def search_objective(settings):
     def per_start(theta, tau, width, softness, X):
         K = gain_from_theta(theta, s.params, s.box, lin)
         loop = make_loop(K, params=s.params, dt=s.dt, u_max=s.u_max, sat_width=width, dtype=dtype)
-        sur, hard, _, _, p = surrogate.surrogate_batch(
+        sur, hard, _, _, p = surrogate_batch(
             loop,
             X,
             tau,

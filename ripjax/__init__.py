@@ -48,15 +48,6 @@ if _TYPE_CHECKING:  # for type checkers and IDEs; at run time these are imported
     from .sharding import use_all_cpu_cores as use_all_cpu_cores
 
 
-def _package_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("ripjax")
-    except PackageNotFoundError:  # running from a source tree without installation
-        return "0.0.0+unknown"
-
-
 _CORE = {
     "Trajectory": "ripjax.closed_loop",
     "simulate": "ripjax.closed_loop",
@@ -103,7 +94,7 @@ _LAZY = {
 
 def __getattr__(name):  # PEP 562: the core names and the heavier layers are imported on first use
     if name == "__version__":
-        globals()[name] = v = _package_version()
+        globals()[name] = v = _import_module("ripjax._version").version()
         return v
     if name in _CORE:
         value = getattr(_import_module(_CORE[name]), name)

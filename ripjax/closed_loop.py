@@ -29,7 +29,6 @@ from typing import Any, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from . import _checks
 from .errors import InputError
@@ -354,13 +353,6 @@ class Trajectory(NamedTuple):
         """True where the run did not hold the pendulum (fell or blew up)."""
         return self.verdict != HELD
 
-    def valid(self):
-        """Mask (..., T): True up to the fall or blow-up (the part of the run that is still physics a
-        rig would show before the pendulum hangs); plots use it to keep fallen runs off the scale."""
-        t = self.t
-        ev = jnp.where(jnp.isnan(self.event_time), jnp.inf, self.event_time)
-        return t <= ev[..., None]
-
 
 def _trajectory_single(loop: ClosedLoop, x0, n_steps):
     # the trajectory is integrated on after a fall (only a blow-up freezes it), so plots show the fall
@@ -415,8 +407,3 @@ def simulate(K, x0, *, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3, u_ma
         ev_t.reshape(lead),
         mp.reshape(lead),
     )
-
-
-def verdict_names(verdict) -> np.ndarray:
-    """Verdict codes as the words ``held``, ``fell``, ``blew up``."""
-    return np.asarray(VERDICTS, dtype=object)[np.asarray(verdict, dtype=int)]

@@ -333,9 +333,3 @@ def held_interval(values, ok):
     while hi < len(values) - 1 and ok[hi + 1]:
         hi += 1
     return float(values[lo]), float(values[hi])
-
-
-def fraction(mask) -> float:
-    """The share of True in ``mask``."""
-    return float(np.mean(np.asarray(mask, dtype=bool)))
-

@@ -42,42 +42,11 @@ from .furuta import FurutaConstants, furuta_accelerations, furuta_constants
 from .params import Params
 
 __all__ = [
-    "mass_matrix",
-    "bias_vector",
-    "input_vector",
     "dynamics",
     "accelerations",
     "model_constants",
     "sincos",
 ]
-
-
-def mass_matrix(x2, params: Params):
-    """``D(x2)`` of eq. (6), shape (2, 2)."""
-    c = params.m * params.L * params.r * jnp.cos(x2)
-    return jnp.array(
-        [
-            [-c, 4.0 / 3.0 * params.m * params.L**2],
-            [params.Je + params.m * params.r**2, -c],
-        ]
-    )
-
-
-def bias_vector(x, params: Params):
-    """``H(x)`` of eq. (7), shape (2,)."""
-    x1, x2, x3, x4 = x[0], x[1], x[2], x[3]
-    s = jnp.sin(x2)
-    return jnp.stack(
-        [
-            -params.m * params.g * params.L * s,
-            params.m * params.L * params.r * x4**2 * s + params.Be * x3 + params.Kf * x1,
-        ]
-    )
-
-
-def input_vector(params: Params):
-    """``G`` of eq. (8), shape (2,)."""
-    return jnp.stack([jnp.zeros_like(jnp.asarray(params.Km)), jnp.asarray(params.Km)])
 
 
 def dynamics(x, u, params: Params):

@@ -126,3 +126,70 @@ def test_the_rules_catch_a_violation(monkeypatch):
     assert any(f"ripjax/place.py:{n}: ripjax.place must not import ripjax.metrics" in b for b in bad), bad
 
 
+
+
+SHARED_PRIVATE = {"ripjax._checks", "ripjax._testhook", "ripjax._version", "ripjax._lazy"}
+"""Core's shared private helpers (argument checks, the tests' pause hook, the version, lazy package faces):
+private to the package, not to a layer, so any layer may import them (docs/architecture.md)."""
+
+PENDING_PRIVATE = {
+    ("ripjax.search.robust", "ripjax.rig._rig_consts"),  # issue 19, item 1: the rig loop made public
+    ("ripjax.search.robust", "ripjax.rig._rig_rollout"),  # issue 19, item 1
+    ("ripjax.cli.optimize", "ripjax.rig._default_states"),  # issue 19, item 3: the search's states, one home
+}
+"""Private cross-layer imports that other items of issue 19 remove; each entry must still be in use (so the
+list only shrinks) and no other one is allowed."""
+
+
+def _is_private(dotted: str) -> bool:
+    return any(p.startswith("_") and not p.startswith("__") for p in dotted.split(".")[1:])
+
+
+def private_imports() -> list[tuple[str, str, str]]:
+    """``(where, importer, private target)`` for every import of another layer's ``_underscore`` module or
+    name (a module of the target's path, or a name imported from it)."""
+    found = []
+    for path in _modules():
+        here = module_name(path)
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):  # (the module, what is imported)
+                targets = [(a.name, a.name) for a in node.names if a.name.split(".")[0] == "ripjax"]
+            elif isinstance(node, ast.ImportFrom):
+                mods = _resolve(here, path.name == "__init__.py", node)
+                names = [(mods[0], f"{mods[0]}.{a.name}") for a in node.names] if mods else []
+                targets = [(m, m) for m in mods] + names
+            else:
+                continue
+            for mod, target in targets:
+                shared = any(target == m or target.startswith(m + ".") for m in SHARED_PRIVATE)
+                if layer_of(mod) != layer_of(here) and _is_private(target) and not shared:
+                    found.append((f"{path.relative_to(PACKAGE.parent)}:{node.lineno}", here, target))
+    return found
+
+
+def test_no_layer_imports_another_layers_private_names():
+    found = private_imports()
+    bad = [f"{w}: {here} imports {t} (private to its layer)" for w, here, t in found
+           if (here, t) not in PENDING_PRIVATE]
+    assert not bad, "private cross-layer imports:\n" + "\n".join(bad)
+    stale = PENDING_PRIVATE - {(here, t) for _, here, t in found}
+    assert not stale, f"no longer imported, remove from PENDING_PRIVATE: {sorted(stale)}"
+
+
+def test_the_private_rule_catches_a_violation(monkeypatch):
+    """A search module that reaches into the closed loop's private RK4 step is reported; core's shared
+    helpers (``from .. import _checks``) and a layer's own private modules are not."""
+    fake = PACKAGE / "search" / "space.py"
+    extra = "\n\ndef _bad():\n    from ..closed_loop import _rk4\n    from .. import _checks\n"
+    text = fake.read_text(encoding="utf-8") + extra
+    original = Path.read_text
+
+    def read_text(self, *args, **kwargs):
+        return text if self == fake else original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", read_text)
+    found = [(w, t) for w, here, t in private_imports() if here == "ripjax.search.space"]
+    n = text.count("\n")
+    assert found == [(f"ripjax/search/space.py:{n - 1}", "ripjax.closed_loop._rk4")], found
+    assert not [t for _, here, t in private_imports() if here == "ripjax.design.app" and "_compute" in t]

@@ -72,7 +72,7 @@ def test_one_verdict_everywhere(gains):
     first = int(np.argmax(np.abs(np.asarray(tr.x[:, 1])) >= math.pi))
     assert float(tr.event_time) == pytest.approx(float(tr.t[first]))
     assert float(v.event_time[0]) == pytest.approx(float(tr.t[first]))
-    assert not bool(tr.valid()[first + 1]) and bool(tr.valid()[first])
+    assert float(tr.t[first]) <= float(tr.event_time) < float(tr.t[first + 1])  # the run ends at the fall
 
 
 def test_a_run_that_blows_up_at_once_is_not_held(gains):
@@ -89,7 +89,7 @@ def test_a_run_that_blows_up_at_once_is_not_held(gains):
 
 def test_held_runs_are_held_everywhere(gains):
     tr = ripjax.simulate(gains["C2"], [0.0, 0.3, 0.0, 0.0])
-    assert int(tr.verdict) == HELD and np.isnan(float(tr.event_time)) and bool(np.all(tr.valid()))
+    assert int(tr.verdict) == HELD and np.isnan(float(tr.event_time))
 
 
 def test_measures_of_c2(gains):

@@ -8,7 +8,23 @@ from conftest import numpy_dynamics
 
 from ripjax import PAPER_PARAMS, dynamics
 from ripjax.errors import InputError
-from ripjax.model import bias_vector, input_vector, mass_matrix
+
+
+def mass_matrix(x2, p):
+    """``D(x2)`` of eq. (6), written out from the paper (the library solves (5) in closed form)."""
+    c = p.m * p.L * p.r * np.cos(x2)
+    return np.array([[-c, 4.0 / 3.0 * p.m * p.L**2], [p.Je + p.m * p.r**2, -c]])
+
+
+def bias_vector(x, p):
+    """``H(x)`` of eq. (7)."""
+    s = np.sin(x[1])
+    return np.array([-p.m * p.g * p.L * s, p.m * p.L * p.r * x[3] ** 2 * s + p.Be * x[2] + p.Kf * x[0]])
+
+
+def input_vector(p):
+    """``G`` of eq. (8)."""
+    return np.array([0.0, p.Km])
 
 
 def test_matches_the_s_function_at_random_states():
@@ -21,10 +37,10 @@ def test_matches_the_s_function_at_random_states():
 
 
 def test_building_blocks_are_eqs_6_to_8():
-    x = jnp.array([0.3, 0.4, 1.0, -2.0])
+    x = np.array([0.3, 0.4, 1.0, -2.0])
     D, H, G = mass_matrix(x[1], PAPER_PARAMS), bias_vector(x, PAPER_PARAMS), input_vector(PAPER_PARAMS)
     np.testing.assert_allclose(np.linalg.solve(np.asarray(D), np.asarray(G) * 2.0 - np.asarray(H)),
-                               np.asarray(dynamics(x, 2.0, PAPER_PARAMS))[2:], rtol=1e-12)
+                               np.asarray(dynamics(jnp.array(x), 2.0, PAPER_PARAMS))[2:], rtol=1e-12)
 
 
 @pytest.mark.parametrize("n", [-2, -1, 0, 1, 2])

@@ -1,0 +1,17 @@
+"""The paper's reproduction as data: the numbers it prints, its two sweeps and the claim records.
+
+The public face (each name imported on first use): :func:`reproduce` / :func:`compute_reproduction`
+(:class:`Reproduction`, :class:`Claim`), :func:`run_experiment` (the sweeps of Figs. 11-14) and
+:func:`paper_gains`.  Anything else is imported from its module.
+"""
+
+from .._lazy import face as _face
+
+_NAMES = {
+    **dict.fromkeys(["PAPER_ANGLES", "EXPERIMENT_AXIS", "paper_gains", "ExperimentResult", "run_experiment"],
+                    "experiments"),
+    **dict.fromkeys(["RESPONSE_STARTS", "Claim", "Reproduction", "paper_claims", "claims_markdown",
+                     "compute_reproduction", "write_data", "reproduce"], "reproduce"),
+}
+__all__ = sorted(_NAMES)
+__getattr__, __dir__ = _face(__name__, _NAMES)

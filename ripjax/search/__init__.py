@@ -1,0 +1,29 @@
+"""The pole search: the design space, the problems, one search driver and the searches built on it.
+
+The public face (each name imported on first use): the design space (:class:`DesignBox`, ``theta`` <->
+poles), the states (:class:`RegionBox`, :func:`sobol_states`) and measures of a result, the driver
+(:func:`run_gradient`, :func:`run_zeroth_order`, :class:`SearchState`), the searches (:func:`run_search`
+on the ideal loop, :func:`run_baseline`, :func:`run_robust_gradient` / :func:`run_robust_cmaes` on the
+rig) and the objective's pieces the benchmarks time (:func:`make_value_and_grad`, :func:`surrogate_batch`).
+Anything else is imported from its module.
+"""
+
+from .._lazy import face as _face
+
+_NAMES = {
+    **dict.fromkeys(["DesignBox", "DEFAULT_BOX", "poles_to_theta", "theta_to_poles", "theta_to_coefficients"],
+                    "space"),
+    **dict.fromkeys(["RegionBox", "DEFAULT_REGION", "sobol_states", "measures", "axis_reaches"], "problem"),
+    **dict.fromkeys(["SurrogateConfig", "surrogate_batch", "soft_outcome"], "surrogate"),
+    **dict.fromkeys(["SearchState", "Step", "run_gradient", "ZerothState", "RandomSampler", "CMASampler",
+                     "run_zeroth_order"], "driver"),
+    **dict.fromkeys(["SearchSettings", "IdealProblem", "run_search", "checkpoint_path", "initial_theta",
+                     "gain_from_theta", "make_value_and_grad", "robust_mean_gradient", "hard_scores"], "gradient"),
+    **dict.fromkeys(["run_baseline", "METHODS"], "baselines"),
+    **dict.fromkeys(["PlantAggregate", "DEFAULT_AGGREGATE", "RigProblem", "make_rig_value_and_grad",
+                     "rig_caught_per_plant", "run_robust_gradient", "run_robust_cmaes"], "robust"),
+    **dict.fromkeys(["verify_boundary", "numpy_rk4_outcomes"], "verify"),
+    **dict.fromkeys(["write_json_atomic"], "checkpoint"),
+}
+__all__ = sorted(_NAMES)
+__getattr__, __dir__ = _face(__name__, _NAMES)

@@ -1,0 +1,22 @@
+"""Figures, the animation and the HTML report: draws what the lower layers computed.
+
+The public face (each name imported on first use; importing it chooses no Matplotlib backend): the
+region maps and MP curves of :mod:`~ripjax.viz.plots`, the paper's figures (:func:`write_reproduction`),
+:func:`animate`, :func:`build_report` and the search figures (:func:`make_figures`, :func:`write_table`).
+Anything else is imported from its module.
+"""
+
+from .._lazy import face as _face
+
+_NAMES = {
+    **dict.fromkeys(["new_figure", "save", "plot_mp_sweep", "plot_mp_lines", "plot_responses", "plot_region_map",
+                     "plot_region_maps", "outcome_categories", "OUTCOME_LABELS"], "plots"),
+    **dict.fromkeys(["write_figures", "write_reproduction"], "paper_figures"),
+    **dict.fromkeys(["render_animation"], "animate"),
+    **dict.fromkeys(["build_report"], "report"),
+    **dict.fromkeys(["make_figures", "write_table"], "search_figures"),
+    **dict.fromkeys(["robust_figure"], "robust_figures"),
+    **dict.fromkeys(["plot_rig_response"], "rig_plots"),
+}
+__all__ = sorted(_NAMES)
+__getattr__, __dir__ = _face(__name__, _NAMES)

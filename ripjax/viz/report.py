@@ -565,7 +565,7 @@ def build_report(out_dir, *, reproduction_dir=None, optimized_path=None, params:
         n_box: Sobol starts in the design box for the held / caught shares.
         region_points: ``(nx, ny)`` of the region maps' grid.
     """
-    from .. import __version__
+    from .._version import version
     from ..poles import DEFAULT_OPTIMIZED_PATH
     from .paper_figures import FIGURE_FILES, write_reproduction
 
@@ -594,7 +594,7 @@ def build_report(out_dir, *, reproduction_dir=None, optimized_path=None, params:
     if gif is not None:
         caption = f"{Path(gif).name}: controllers side by side"
         animation = "<h2>Animation</h2>" + _figure(Path(gif).read_bytes(), caption, "image/gif")
-    software = (f"ripjax {summary.get('ripjax_version', __version__)}, JAX {summary.get('jax_version', '?')}, "
+    software = (f"ripjax {summary.get('ripjax_version', version())}, JAX {summary.get('jax_version', '?')}, "
                 f"{summary.get('precision', '?')}, RK4 dt = {dt:g} s, t_f = {t_final:g} s, "
                 f"on {summary.get('machine', '?')}")
     page = _template("report.html").substitute(
