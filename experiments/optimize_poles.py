@@ -12,7 +12,7 @@ For each setting (``caught``: the paper's loop; ``caught_u_max_10``: |u| <= 10 V
    MP-optimal sets of the previous round (``unsaturated``, ``u_max_10``), re-measured here;
 4. an independent check of the gradient winner: the states nearest its caught/not-caught boundary
    re-simulated with scipy's DOP853 (rtol = atol = 1e-10) on the numpy reference model, verdicts compared.
-Writes ``results/optimized_poles.json`` (and its packaged copy ``ripjax/data/optimized_poles.json``),
+Writes ``results/optimized_poles.json`` (``python scripts/package_data.py`` copies it into the package),
 ``results/search/*.json`` (full histories), the table ``results/search/table.md`` and the figures in
 ``results/search/``.  Each finished piece is kept on disk and skipped when the script is run again, so
 an interrupted run loses nothing finished.
@@ -135,7 +135,7 @@ def main(argv=None) -> int:
                                   f"{old}_gradient.json)"}
     if set(summary) == set(u_of) and not args.quick:
         write_json_atomic(out / "optimized_poles.json", result)
-        write_json_atomic(Path(ripjax.__file__).parent / "data" / "optimized_poles.json", result)
+        print(f"wrote {out / 'optimized_poles.json'}; python scripts/package_data.py copies it into the package")
     write_table(summary, sdir / "table.md")
     print((sdir / "table.md").read_text())
     make_figures(summary, sdir)

@@ -14,7 +14,7 @@ kept as ``rig_robust`` is the one with the better *training* score (no held-out 
 Evaluation (``ripjax.rig.rig_measures``): 16 plants (seed 0, a disjoint draw) x 4096 Sobol states (seed 0).
 Writes, each file whole (temporary file, then rename): ``results/rig/{measures,robust_search,sensitivity}.json``,
 ``results/rig/robust_table.md``, ``results/rig/robust_comparison.png`` and the ``rig_robust`` entry of
-``results/optimized_poles.json`` and of its package copy ``ripjax/data/optimized_poles.json``.
+``results/optimized_poles.json`` (``python scripts/package_data.py`` copies it into the package).
 float32, all CPU cores (this entry point sets JAX's device count and precision).
 """
 
@@ -211,10 +211,10 @@ def _report(out: Path):
     entries = {"rig_robust": entry(chosen, "the better training score of the two robust searches")}
     if pick != "gradient":
         entries["rig_robust_gradient"] = entry(grad, "the gradient search's result (not the better training score)")
-    for f in (ROOT / "results" / "optimized_poles.json", ROOT / "ripjax" / "data" / "optimized_poles.json"):
-        data = json.loads(f.read_text())
-        data.update(entries)
-        _write(f, json.dumps(data))
+    f = ROOT / "results" / "optimized_poles.json"  # python scripts/package_data.py copies it into the package
+    data = json.loads(f.read_text())
+    data.update(entries)
+    _write(f, json.dumps(data))
 
 
 if __name__ == "__main__":
