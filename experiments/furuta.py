@@ -5,8 +5,8 @@
 Stages (each writes whole files under ``results/furuta/``, temporary file then rename):
 
 * ``search``: CMA-ES (``ripjax.search.baselines.run_baseline`` and ``ripjax.search.robust.run_robust_cmaes``),
-  budgets in evaluations, on the full model: caught at Table 1 (no limit; 10 V), from the paper-model optimum
-  of the same setting; rig-robust at Table 1 (default rig), from ``optimized:rig_robust``; and on each preset
+  budgets in evaluations, on the full model: caught at Table 1 (no limit; 10 V), from ``optimized:rig_robust``
+  (of the shipped sets the one that catches most on the full model); rig-robust at Table 1 (default rig), from ``optimized:rig_robust``; and on each preset
   (``srv02-rotpen``, ``qube-servo-2``) with its own rig profile, from C2.  K is always placed on the nominal
   plant's linearisation.  The results become the ``furuta_caught``, ``furuta_caught_u_max_10``,
   ``furuta_rig_robust``, ``srv02_rotpen_rig_robust`` and ``qube_servo_2_rig_robust`` entries of
@@ -16,6 +16,10 @@ Stages (each writes whole files under ``results/furuta/``, temporary file then r
   caught mean / worst plant on the default rig (held-out plants, seed 0).  ``furuta_table.md`` / ``.json``.
 * ``figure``: where in the (x2, x4) plane (x1 = x3 = 0) the two models' caught verdicts for C2 differ
   (``c2_disagreement.png``).
+* ``kf``: C1 and C2 if Table 1's Kf is back-EMF damping on the arm rate instead of a spring on the angle (the
+  poles placed on that model's linearisation): reaches on the two axes and the box's held / caught fractions
+  (``kf_back_emf.json``, docs/reproduction.md).
+* ``pointmass``: the point-mass variant against the uniform rod (``point_mass.json``).
 * ``agree``: float64 verdicts of the full model at Table 1 against the independent NumPy implementation
   (``ripjax.search.verify.numpy_rk4_outcomes``: generic Euler-Lagrange form, ``numpy.linalg.solve``) on random
   starts of the default box, for C2 and ``furuta_caught`` (target >= 99.5 %).  ``agreement.json``.
@@ -48,7 +52,7 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "furuta"
 FULL = PAPER_PARAMS.replace(model="furuta")
 SIZES = {  # full / quick
-    "n_train": (1024, 128), "evaluations": (97, 9), "rig_evaluations": (49, 9), "plants": (32, 4),
+    "n_train": (1024, 128), "evaluations": (161, 9), "rig_evaluations": (97, 9), "plants": (48, 4),
     "rig_states": (96, 32), "n_validation": (4096, 256), "table_states": (4096, 256), "table_plants": (16, 4),
     "table_rig_states": (1024, 128), "grid": (101, 21), "agree_states": (4096, 128),
 }
@@ -91,7 +95,8 @@ def stage_search(args) -> dict:
     from ripjax.search.robust import run_robust_cmaes
 
     shipped, found = _shipped(), {}
-    for name, u_max, init in (("furuta_caught", None, "caught"), ("furuta_caught_u_max_10", 10.0, "caught_u_max_10")):
+    # both start from optimized:rig_robust, the shipped set that catches most on the full model (furuta_table.md)
+    for name, u_max, init in (("furuta_caught", None, "rig_robust"), ("furuta_caught_u_max_10", 10.0, "rig_robust")):
         t0 = time.perf_counter()
         s = SearchSettings(init=format_poles(_poles(shipped[init])), objective="caught", u_max=u_max, params=FULL,
                            n_train=_size(args, "n_train"), n_validation=_size(args, "n_validation"))
@@ -210,10 +215,14 @@ def stage_figure(args) -> None:
     ax.pcolormesh(x2, x4, code, cmap=cmap, vmin=-0.5, vmax=3.5, shading="nearest")
     for k, lab in enumerate(["neither catches", "only the full model", "only the paper's model", "both catch"]):
         ax.plot([], [], "s", color=cmap(k), label=f"{lab} ({(code == k).mean():.1%})")
+    for deg, ls in ((10, ":"), (20, "--")):  # where Quanser's balance controllers switch on
+        for sgn in (-1, 1):
+            ax.axvline(sgn * np.deg2rad(deg), color="k", ls=ls, lw=0.9,
+                       label=f"Quanser balance engage |x2| = {deg} deg" if sgn > 0 else None)
     ax.set_xlabel("x2(0), pendulum angle [rad]")
     ax.set_ylabel("x4(0), pendulum rate [rad/s]")
     ax.set_title("C2, caught from (0, x2, 0, x4): paper's eqs. (4)-(8) vs the full model")
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, fontsize=8, frameon=False)
     tmp = OUT / "c2_disagreement.tmp.png"
     OUT.mkdir(parents=True, exist_ok=True)
     fig.savefig(tmp, dpi=110, bbox_inches="tight")
@@ -251,6 +260,69 @@ def stage_agree(args) -> dict:
     return out
 
 
+def stage_kf(args) -> dict:
+    """C1 and C2 on the paper's model as printed (Kf a spring on x1) and with Kf read as back-EMF damping on the
+    rate (``Be + Kf`` on x3, no spring), the poles placed on each model's own linearisation."""
+    from ripjax.metrics import verdicts
+    from ripjax.search.problem import DEFAULT_REGION, sobol_states
+
+    plants = {"Kf spring on x1 (as printed)": PAPER_PARAMS,
+              "Kf back-EMF on x3 (Be + Kf, no spring)": PAPER_PARAMS.replace(Be=PAPER_PARAMS.Be + PAPER_PARAMS.Kf,
+                                                                            Kf=0.0)}
+    d = np.linspace(-1.5, 1.5, 3001 if not args.quick else 301)
+    X = sobol_states(_size(args, "table_states"), DEFAULT_REGION, seed=0)
+    out = {}
+    for label, p in plants.items():
+        A, B, _, _ = ripjax.linearize(p)
+        row = {"open_loop_poles": [[float(z.real), float(z.imag)] for z in np.linalg.eigvals(np.asarray(A))]}
+        for name, poles in (("C1", ripjax.C1), ("C2", ripjax.C2)):
+            K = _K(poles, p)
+            mp2 = np.asarray(ripjax.max_pendulum_angle(K, np.stack([0 * d, d, 0 * d, 0 * d], 1), params=p))
+            mp1 = np.asarray(ripjax.max_pendulum_angle(K, np.stack([d * 2, 0 * d, 0 * d, 0 * d], 1), params=p))
+            v = verdicts(K, X, params=p)
+            row[name] = {"K": K.tolist(), "reach_x2_held": _reach(d, mp2 < np.pi),
+                         "reach_x1_held_up_to_3rad": float(_reach(2 * d, mp1 < np.pi)),
+                         "held_box": float(v.held.mean()), "caught_box": float(v.caught.mean())}
+        out[label] = row
+        print(label, json.dumps(row)[:400], flush=True)
+    _write(OUT / "kf_back_emf.json", json.dumps({**out, "grid": len(d), "n_states": len(X), "command": _command(args),
+                                                 "machine": _machine()}, indent=1))
+    return out
+
+
+def stage_pointmass(args) -> dict:
+    """What the point-mass variant (m L^2 in the lean inertia and the couplings) changes against the uniform rod:
+    held / caught of the ideal loop (no limit; 10 V) for C2 and the shipped sets, and how many verdicts differ."""
+    from ripjax.metrics import verdicts
+    from ripjax.search.problem import DEFAULT_REGION, sobol_states
+
+    X = sobol_states(_size(args, "table_states"), DEFAULT_REGION, seed=0)
+    point = PAPER_PARAMS.replace(model="furuta_point_mass")
+    names = ["C2 (paper)", "optimized:caught", "optimized:rig_robust", "optimized:furuta_caught",
+             "optimized:furuta_caught_u_max_10"]
+    designs = _designs()
+    out = {}
+    for label in [n for n in names if n in designs]:
+        K = _K(designs[label], FULL)
+        row = {}
+        for lim, u in (("none", None), ("10V", 10.0)):
+            rod, pm = verdicts(K, X, params=FULL, u_max=u), verdicts(K, X, params=point, u_max=u)
+            row[lim] = {"caught_rod": float(rod.caught.mean()), "caught_point_mass": float(pm.caught.mean()),
+                        "verdicts_differ": float((rod.caught != pm.caught).mean())}
+        out[label] = row
+        print(label, row, flush=True)
+    _write(OUT / "point_mass.json", json.dumps({**out, "n_states": len(X), "command": _command(args),
+                                                "machine": _machine()}, indent=1))
+    return out
+
+
+def _reach(d, ok):
+    """The largest |d| such that every start of the grid with a smaller |d| is ok (from 0 outwards)."""
+    order = np.argsort(np.abs(d))
+    bad = np.abs(d[order])[~ok[order]]
+    return float(bad.min()) if bad.size else float(np.abs(d).max())
+
+
 def _command(args) -> str:
     return "python experiments/furuta.py" + (" --quick" if args.quick else "") + f" --stage {args.stage}"
 
@@ -258,9 +330,9 @@ def _command(args) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run); writes no optimized: entries")
-    ap.add_argument("--stage", default="all", choices=["all", "search", "table", "figure", "agree"])
+    ap.add_argument("--stage", default="all", choices=["all", "search", "table", "figure", "agree", "kf", "pointmass"])
     args = ap.parse_args(argv)
-    for stage in ("search", "table", "figure", "agree"):
+    for stage in ("search", "table", "figure", "agree", "kf", "pointmass"):
         if args.stage in (stage, "all"):
             t0 = time.perf_counter()
             globals()[f"stage_{stage}"](args)

@@ -50,16 +50,25 @@ class FurutaConstants(NamedTuple):
     tau_c_arm: Any
     tau_c_pend: Any
     u_deadband: Any
+    two_b2: Any  # 2 b2
+    d0: Any  # c b - a^2: det M at the upright
+    d1: Any  # b2 b + a^2: det M = d0 + d1 sin^2 x2 (co^2 = 1 - s^2)
+    friction: bool = True  # static: False when the Coulomb torques and the dead-band are known to be 0
 
 
-def furuta_constants(params) -> FurutaConstants:
+def furuta_constants(params, b2=None) -> FurutaConstants:
     """:class:`FurutaConstants` of a :class:`~ripjax.Params` whose model is ``"furuta"`` or
-    ``"furuta_point_mass"``."""
+    ``"furuta_point_mass"``; ``b2`` overrides the lean inertia (``b2=0`` gives the paper's eqs. 4-8).  ``friction`` is ``False`` when ``params.has_coulomb_or_deadband()`` says the
+    Coulomb torques and the dead-band are all known to be 0 (their terms are then left out of the compiled
+    step)."""
     m, L, r = params.m, params.L, params.r
     b = 4.0 / 3.0 * m * L**2
-    b2 = m * L**2 if params.model == "furuta_point_mass" else b
-    return FurutaConstants(m * L * r, b, b2, params.Je + m * r**2, m * params.g * L, params.Km, params.Be,
-                           params.Kf, params.Bp, params.tau_c_arm, params.tau_c_pend, params.u_deadband)
+    if b2 is None:
+        b2 = m * L**2 if params.model == "furuta_point_mass" else b
+    a, c = m * L * r, params.Je + m * r**2
+    return FurutaConstants(a, b, b2, c, m * params.g * L, params.Km, params.Be, params.Kf, params.Bp,
+                           params.tau_c_arm, params.tau_c_pend, params.u_deadband, 2.0 * b2, c * b - a * a,
+                           b2 * b + a * a, params.has_coulomb_or_deadband())
 
 
 def smooth_sign(v, eps=COULOMB_EPS):
@@ -74,16 +83,20 @@ def deadband(u, width):
 
 
 def furuta_accelerations(x1, s, co, x3, x4, u, k: FurutaConstants):
-    """``(dx3/dt, dx4/dt)`` of the full model from the state components, ``s = sin x2``, ``co = cos x2``."""
-    m12 = -k.a * co
-    b2s = k.b2 * s
-    m11 = k.c + b2s * s
-    tau = k.Km * deadband(u, k.u_deadband)
-    rhs1 = tau - k.Be * x3 - k.tau_c_arm * smooth_sign(x3) - k.Kf * x1 - k.a * s * (x4 * x4) \
-        - 2.0 * b2s * co * x3 * x4
-    rhs2 = k.mgL * s - k.Bp * x4 - k.tau_c_pend * smooth_sign(x4) + b2s * co * (x3 * x3)
-    inv_det = 1.0 / (m11 * k.b - m12 * m12)
-    return (k.b * rhs1 - m12 * rhs2) * inv_det, (m11 * rhs2 - m12 * rhs1) * inv_det
+    """``(dx3/dt, dx4/dt)`` of the full model from the state components, ``s = sin x2``, ``co = cos x2``.
+
+    Written for few operations (it is the inner loop): ``det = (c b - a^2) + (b2 b + a^2) s^2`` (with
+    ``co^2 = 1 - s^2``), the shared ``co x3``, and Cramer's rule with one reciprocal."""
+    w = co * x3
+    aco = k.a * co
+    rhs1 = k.Km * u - k.Be * x3 - k.Kf * x1 - s * x4 * (k.a * x4 + k.two_b2 * w)
+    rhs2 = s * (k.mgL + k.b2 * w * x3) - k.Bp * x4
+    if k.friction:  # static: the Coulomb torques and the dead-band
+        rhs1 = rhs1 - k.Km * (u - deadband(u, k.u_deadband)) - k.tau_c_arm * smooth_sign(x3)
+        rhs2 = rhs2 - k.tau_c_pend * smooth_sign(x4)
+    s2 = s * s
+    inv_det = 1.0 / (k.d0 + k.d1 * s2)
+    return (k.b * rhs1 + aco * rhs2) * inv_det, ((k.c + k.b2 * s2) * rhs2 + aco * rhs1) * inv_det
 
 
 def energy(x, params):

@@ -105,6 +105,19 @@ _POSITIVE = ("m", "r", "L", "g", "Je")
 _NON_NEGATIVE = ("Be", "Kf", "Bp", "tau_c_arm", "tau_c_pend", "u_deadband")
 
 
+def _all_zero(*values) -> bool:
+    """Whether every value is concretely 0 (a scalar or an array of zeros; never for a tracer)."""
+    for v in values:
+        if isinstance(v, jax.core.Tracer):
+            return False
+        try:
+            if np.any(np.asarray(v) != 0):
+                return False
+        except (TypeError, ValueError):
+            return False
+    return True
+
+
 def model_keys(model: str) -> tuple:
     """The parameter keys of ``model`` (one of :data:`MODELS`)."""
     _check_model(model)
@@ -240,6 +253,17 @@ class Params:
             raise InputError(f"unknown parameter(s) {sorted(unknown)}; expected some of {list(PARAM_UNITS)}")
         return dataclasses.replace(self, **changes)
 
+    def has_coulomb_or_deadband(self) -> bool:
+        """Whether the full model must compute its Coulomb and dead-band terms: ``False`` when ``tau_c_arm``,
+        ``tau_c_pend`` and ``u_deadband`` are all known to be 0 (concrete zeros, or zeros when the plant entered
+        a JAX transformation, which the PyTree's static data remembers).  The step then leaves them out, so the
+        full model at Table 1 costs what its rigid-body terms cost; their derivatives read 0 there: to
+        differentiate with respect to a Coulomb torque or the dead-band, give it a non-zero value."""
+        known = getattr(self, "_frictionless", None)
+        if known is not None:
+            return not known
+        return not _all_zero(self.tau_c_arm, self.tau_c_pend, self.u_deadband)
+
     def keys(self) -> tuple:
         """The parameter names of this plant's model (:data:`PAPER_KEYS` or :data:`FURUTA_KEYS`)."""
         return model_keys(self.model)
@@ -256,17 +280,23 @@ class Params:
     # Table 1's eight, as before the full model existed); unflattening must not validate (leaves may be
     # tracers or sentinels).
     def tree_flatten(self):
-        return tuple(getattr(self, k) for k in self.keys()), self.model
+        leaves = tuple(getattr(self, k) for k in self.keys())
+        if self.model == "paper":
+            return leaves, "paper"
+        return leaves, (self.model, not self.has_coulomb_or_deadband())
 
     @classmethod
     def tree_unflatten(cls, aux, children):
-        model = "paper" if aux is None else aux
+        model, frictionless = (aux, None) if aux is None or isinstance(aux, str) else aux
+        model = "paper" if model is None else model
         obj = object.__new__(cls)
         for k in _EXTRA:
             object.__setattr__(obj, k, 0.0)
         for k, child in zip(model_keys(model), children, strict=True):
             object.__setattr__(obj, k, child)
         object.__setattr__(obj, "model", model)
+        if frictionless is not None:
+            object.__setattr__(obj, "_frictionless", frictionless)
         return obj
 
 

@@ -57,7 +57,7 @@ def test_zeroing_the_lean_inertia_and_couplings_gives_the_paper_model(x64):
     rng = np.random.default_rng(3)
     X = rng.uniform([-3, -3, -8, -12], [3, 3, 8, 12], size=(200, 4))
     U = rng.uniform(-20, 20, 200)
-    k = furuta_constants(FULL)._replace(b2=0.0)  # b s^2 and the two couplings are the b2 terms
+    k = furuta_constants(FULL, b2=0.0)  # b s^2 and the two couplings are the b2 terms
     full = accelerations(*X.T, U, k)
     paper = accelerations(*X.T, U, model_constants(PAPER_PARAMS))
     np.testing.assert_allclose(np.asarray(full), np.asarray(paper), rtol=1e-12, atol=1e-10)
@@ -198,3 +198,17 @@ def test_params_refuses_full_model_terms_under_the_paper_model():
         PAPER_PARAMS.replace(model="Furuta")
     with pytest.raises(InputError, match="unknown model"):
         params_from_mapping({**TABLE_1, "model": "lagrange"})
+
+
+def test_zero_coulomb_and_deadband_are_left_out_of_the_step_without_changing_it(x64):
+    X = np.random.default_rng(4).uniform(-3, 3, size=(50, 4))
+    U = np.linspace(-5, 5, 50)
+    k = model_constants(FULL)
+    assert k.friction is False and model_constants(FULL.replace(u_deadband=0.1)).friction is True
+    kept = accelerations(*X.T, U, k._replace(friction=True))  # the same plant with the terms computed
+    np.testing.assert_array_equal(np.asarray(accelerations(*X.T, U, k)), np.asarray(kept))
+    # the static data remembers it through transformations; a non-zero torque keeps its derivative
+    f = lambda p: ripjax.dynamics(jnp.array([0.1, 0.5, 1.0, -1.0]), 1.0, p)[2]  # noqa: E731
+    finite_difference = (float(f(FULL.replace(tau_c_arm=1e-3))) - float(f(FULL))) / 1e-3
+    assert float(jax.grad(f)(FULL.replace(tau_c_arm=1e-9)).tau_c_arm) == pytest.approx(finite_difference, rel=1e-3)
+    assert finite_difference < -1.0  # friction opposes the arm's motion (x3 = 1 > 0)
