@@ -279,8 +279,9 @@ def add_out(p: argparse.ArgumentParser, what: str = "results") -> None:
 
 
 def add_params(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file (default: the paper's "
-                   "Table 1, ripjax/data/paper_params.toml)")
+    p.add_argument("--params", metavar="FILE|PRESET", help="plant parameters from a TOML file (a model = \"furuta\" "
+                   "line selects the full model, docs/furuta.md) or a preset: srv02-rotpen, qube-servo-2 (default: the "
+                   "paper's Table 1 under the paper's model, ripjax/data/paper_params.toml)")
 
 
 class Given(argparse.Action):
@@ -336,7 +337,8 @@ def add_poles(p: argparse.ArgumentParser, default: str = "C1 and C2", repeat: bo
 
 RIG_HELP = ("simulate the sampled rig instead of the continuous ideal loop: a TOML rig profile (keys Ts, "
             "counts_per_rev, omega_c, u_max, delay, tolerance; see docs/rig.md) or 'default' (1 ms, 2048 "
-            "counts/rev, 50 rad/s rate filter, 10 V, no delay, 10 %% tolerance). The voltage limit is then the "
+            "counts/rev, 50 rad/s rate filter, 10 V, no delay, 10 %% tolerance) or a preset's profile: "
+            "srv02-rotpen, qube-servo-2 (docs/furuta.md). The voltage limit is then the "
             "profile's u_max unless --u-max is given, which overrides it. Default: the ideal loop")
 
 
