@@ -295,6 +295,9 @@ def test_5_small_plant_is_linearised_in_float64_and_the_message_is_true(here, ca
         line = one_line(capsys, "simulate", "nearly uncontrollable")
         assert "not controllable" not in line and "SVD" not in line
     assert not (here / "o").exists()
+    for extra in (["--float32"], ["--rig", "default"]):  # the search: said before it starts ("K must be finite")
+        assert run_here(["optimize", "--params", "small.toml", *extra, "--out", "o.json"]) == 2
+        one_line(capsys, "optimize", "nearly uncontrollable")
 
 
 # ---------------------------------------------------------------- 6. a start beyond float32's range: one line first

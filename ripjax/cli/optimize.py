@@ -184,6 +184,19 @@ def check_out_file(text) -> Path:
     return out
 
 
+def check_start_placement(poles, params) -> None:
+    """The start placed on the plant's float64 linearisation, checked (``ripjax.place``), before any work: a
+    plant on which it cannot be placed (nearly uncontrollable, say) is one line saying so, not a search that
+    ends in "K must be finite".  ``poles``: a pole string or array, or None (a random start: the plant only)."""
+    from ..place import place, plant_matrices
+    from ..poles import parse_poles
+
+    with as_input_error():
+        A, B = plant_matrices(params)
+        if poles is not None:
+            place(A, B, parse_poles(poles) if isinstance(poles, str) else poles)
+
+
 def format_result_poles(poles_re_im) -> str:
     """``[[-4.75, 0], [-2, 3], [-2, -3], ...]`` -> ``-4.75, -2±3j, ...`` (as the other commands print poles)."""
     import numpy as np
@@ -261,6 +274,7 @@ def run(args) -> int:
                                   seed=args.seed, lr=args.lr, n_train=args.n_train, n_validation=args.n_validation,
                                   eval_every=args.eval_every, box=box, params=params, t_final=args.t_final,
                                   arm_limit=args.arm_limit)
+    check_start_placement(None if settings.init == "random" else settings.init, params)
     created = make_parents(out)
     try:
         result = _locked_run(args, settings, out, ckpt)
@@ -403,6 +417,7 @@ def _run_rig(args) -> int:
     with as_input_error():
         init = resolve_poles(args.init)
         theta0 = poles_to_theta(init.poles)
+    check_start_placement(init.poles, load_params(args))
     if out.exists() and not args.force:
         raise CLIError(f"{out} already exists; pass --force to overwrite it")
     created = make_parents(out)
