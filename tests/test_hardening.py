@@ -308,6 +308,9 @@ def test_6_x0_beyond_float32_is_one_line_before_any_work(here, capsys):
                          "--out", "o"]) == 2
         one_line(capsys, cmd[0], "beyond float32's range")
     assert not (here / "o").exists()
+    assert run_here(["sweep", "--poles", "C2", "--float32", "--axis", "x4", "--range", "-1e39", "1e39", "--out",
+                     "o"]) == 2
+    one_line(capsys, "sweep", "beyond float32's range")
     with pytest.raises(InputError, match="float32's range"):  # the library says so too
         ripjax._checks.states("x0", [1e39, 0, 0, 0], np.float32)
 

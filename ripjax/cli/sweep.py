@@ -6,6 +6,7 @@ import math
 
 from .controllers import gains, note_limits, pole_sets
 from .options import (
+    FLOAT32_MAX,
     STATE_HELP,
     CLIError,
     add_poles,
@@ -73,6 +74,9 @@ def grid(args) -> list:
         lo, hi = rng[2 * k], rng[2 * k + 1]
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise CLIError(f"--range for {a} must be finite, got {lo:g} {hi:g}")
+        if getattr(args, "float32", False) and max(abs(lo), abs(hi)) > FLOAT32_MAX:
+            raise CLIError(f"--range for {a} ({lo:g} {hi:g}) is beyond float32's range (|x| <= {FLOAT32_MAX:.3g}) "
+                           "under --float32")
         if not lo < hi:
             raise CLIError(f"--range for {a} is empty or reversed: LO = {lo:g} must be below HI = {hi:g}")
         out.append((a, lo, hi, pts[k]))
