@@ -384,6 +384,8 @@ def _valid_checkpoint(n_steps=4):
     (lambda d: d["state"].update(theta=[1e300, 0.0, 0.0, 0.0]), "state must hold theta"),
     (lambda d: d["best"].update(theta=[0.0, 0.0, 0.0, 1e39]), "best.theta"),
     (lambda d: d.update(wall_s=1e300), "wall_s must be a number of seconds"),
+    (lambda d: d["history"][1].update(wall_s=1e300), "history record 1 has a wall_s"),
+    (lambda d: d["history"][0].update(surrogate=1e300), "history record 0 has a surrogate"),
 ])
 def test_11_every_checkpoint_field_is_ranged(change, words):
     from ripjax.search.checkpoint import seal, validate_checkpoint

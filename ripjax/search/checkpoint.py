@@ -144,13 +144,13 @@ def validate_checkpoint(data: dict, path, *, n_steps: int) -> None:
     for i, h in enumerate(hist):
         if not isinstance(h, dict) or h.get("step") != i:
             bad(f"history record {i} is not the record of step {i}")
-        if not _is_num(h.get("wall_s")) or h["wall_s"] < last:
-            bad(f"history record {i} has a wall_s that is not finite or decreases")
+        if not _is_num(h.get("wall_s")) or not last <= h["wall_s"] <= 1e9:
+            bad(f"history record {i} has a wall_s that is not a number of seconds in [0, 1e9] or decreases")
         last = h["wall_s"]
         if not (_fraction_or_none(h.get("train_hard")) and _fraction_or_none(h.get("validation"))):
             bad(f"history record {i} has a fraction outside [0, 1]")
-        if h.get("surrogate") is not None and not _is_num(h["surrogate"]):
-            bad(f"history record {i} has a non-finite surrogate")
+        if h.get("surrogate") is not None and not _bounded(h["surrogate"]):
+            bad(f"history record {i} has a surrogate that is not a finite number within +-{MAX_LEAF:g}")
     if not isinstance(best, dict) or not _is_int(best.get("step")) or not 0 <= best["step"] <= step:
         bad(f"best.step must be a whole number in [0, {step}]")
     if not _is_num(best.get("train_hard")) or not 0.0 <= best["train_hard"] <= 1.0:
