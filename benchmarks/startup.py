@@ -22,7 +22,10 @@ import time
 CASES = {
     "ripjax --help": [sys.executable, "-m", "ripjax.cli", "--help"],
     "ripjax measure --help": [sys.executable, "-m", "ripjax.cli", "measure", "--help"],
-    "argument error (ripjax measure --n-validation x)": [sys.executable, "-m", "ripjax.cli", "measure", "--n-validation", "x"],
+    "argument error (ripjax measure --n-validation x)":
+        [sys.executable, "-m", "ripjax.cli", "measure", "--n-validation", "x"],
+    "value error before JAX (ripjax sweep --range 1 -1)":
+        [sys.executable, "-m", "ripjax.cli", "sweep", "--range", "1", "-1", "--out", "s"],
     "python -c 'import ripjax'": [sys.executable, "-c", "import ripjax"],
     "import ripjax; ripjax.simulate (imports JAX)": [sys.executable, "-c", "import ripjax; ripjax.simulate"],
     "python -c 'pass' (the interpreter alone)": [sys.executable, "-c", "pass"],

@@ -2,7 +2,8 @@
 CMA-ES at the same wall-clock, both from C2, on a plant-robust objective over training plants; then C2,
 the caught optima of the ideal loop and both results on held-out plants and held-out states.
 
-    python experiments/robust_search.py [--budget 300] [--plants 48] [--states 128] [--grad-states 32]
+    python experiments/robust_search.py [--budget 300 | --steps N --evaluations M] [--plants 48] [--states 128]
+        [--grad-states 32]
     python experiments/robust_search.py --measures-only      # the reference designs alone
     python experiments/robust_search.py --report-only        # table, figure, entries from robust_search.json
 
@@ -101,9 +102,22 @@ def _worst_plant_response(K, m, x0):
     return np.asarray(t), np.asarray(x)[0, :, 0], i
 
 
+def _budget_text(training: dict, key: str) -> str:
+    """``300 s`` (a wall-clock run) or ``60 steps`` / ``97 evaluations`` (a count)."""
+    count = training.get("steps" if key == "gradient" else "evaluations")
+    if count is not None:
+        return f"{count} {'steps' if key == 'gradient' else 'evaluations'}"
+    return f"{training['budget_s']:g} s"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--budget", type=float, default=300.0, help="wall-clock seconds per method (default 300)")
+    ap.add_argument("--budget", type=float, default=None,
+                    help="wall-clock seconds per method: alone, the budget (as the shipped results were made: 300); "
+                         "with --steps/--evaluations, a cap on top")
+    ap.add_argument("--steps", type=int, default=None, help="the gradient's budget in Adam steps (deterministic)")
+    ap.add_argument("--evaluations", type=int, default=None,
+                    help="CMA-ES's budget in scored candidates (deterministic)")
     ap.add_argument("--plants", type=int, default=48, help="training plants (seed 100; default 48)")
     ap.add_argument("--states", type=int, default=128, help="training states (Sobol seed 1; default 128)")
     ap.add_argument("--grad-states", type=int, default=32, help="of those, the gradient's (default 32)")
@@ -113,6 +127,10 @@ def main(argv=None):
     ap.add_argument("--report-only", action="store_true",
                     help="remake the sensitivity, table, figure and results entries from robust_search.json")
     a = ap.parse_args(argv)
+    if a.budget is None and a.steps is None and a.evaluations is None:
+        a.budget = 300.0  # the shipped results' budget; give --steps and --evaluations for machine-independent runs
+    if (a.steps is None) != (a.evaluations is None) and a.budget is None:
+        ap.error("give both --steps and --evaluations (or --budget)")
     out = Path(a.out)
     if a.report_only:
         _report(out)
@@ -130,19 +148,23 @@ def main(argv=None):
     X = _default_states(a.states, seed=1)
     plants = sample_plants(a.plants, DEFAULT_RIG.tolerance, seed=100)
     theta0 = poles_to_theta(ripjax.C2)
-    grad = run_robust_gradient(theta0, X, plants, a.budget, lr=a.lr, X_grad=X[: a.grad_states], progress=True)
+    grad = run_robust_gradient(theta0, X, plants, a.budget, steps=a.steps, lr=a.lr, X_grad=X[: a.grad_states],
+                               progress=True)
     grad["measures"] = _measures(grad["K"])
     print("gradient", grad["steps"], "steps, train", round(grad["best_train_hard"], 4), _brief(grad["measures"]),
           flush=True)
-    cmaes = run_robust_cmaes(theta0, X, plants, a.budget, progress=True)
+    cmaes = run_robust_cmaes(theta0, X, plants, a.budget, evaluations=a.evaluations, progress=True)
     cmaes["measures"] = _measures(cmaes["K"])
     print("cma-es", cmaes["evals"], "evals, train", round(cmaes["best_train_hard"], 4), _brief(cmaes["measures"]),
           flush=True)
-    command = (f"python experiments/robust_search.py --budget {a.budget:g} --plants {a.plants} --states {a.states} "
+    budget = "".join(f" --{k} {v:g}" for k, v in (("budget", a.budget), ("steps", a.steps),
+                                                   ("evaluations", a.evaluations)) if v is not None)
+    command = (f"python experiments/robust_search.py{budget} --plants {a.plants} --states {a.states} "
                f"--grad-states {a.grad_states} --lr {a.lr:g}")
     machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}"
     training = {"plants": a.plants, "plant_seed": 100, "states": len(X), "state_seed": 1,
-                "grad_states": a.grad_states, "budget_s": a.budget, "start": "C2",
+                "grad_states": a.grad_states, "budget_s": a.budget, "steps": a.steps, "evaluations": a.evaluations,
+                "start": "C2",
                 "aggregate": DEFAULT_AGGREGATE.to_dict(), "rig": DEFAULT_RIG.to_dict()}
     pick = "gradient" if grad["best_train_hard"] >= cmaes["best_train_hard"] else "cmaes"
     _write(out / "robust_search.json", json.dumps(
@@ -204,7 +226,7 @@ def _report(out: Path):
             "K": [float(v) for v in r["K"]], "u_max": DEFAULT_RIG.u_max,
             "objective": "caught on the rig: 0.5 mean + 0.5 mean of the worst quarter of the training plants",
             "rig": DEFAULT_RIG.to_dict(), "robust_measures": r["measures"],
-            "method": f"{r['method']}, {training['budget_s']:g} s from C2; {note}",
+            "method": f"{r['method']}, {_budget_text(training, 'gradient' if r is grad else 'cmaes')} from C2; {note}",
             "training": training, "command": command, "machine": machine,
         }
 

@@ -132,7 +132,8 @@ def test_every_example_is_run_or_skipped_with_a_reason():
     assert len(EXAMPLES) >= 15
     for page, line, command, _, _ in EXAMPLES:
         assert not command.rstrip().endswith("..."), f"{page}:{line}: {command}"
-    assert all(any(e[2] == k or e[2].startswith(k + " ") for e in EXAMPLES) for k in SKIP), "a SKIP entry matches nothing"
+    unused = [k for k in SKIP if not any(e[2] == k or e[2].startswith(k + " ") for e in EXAMPLES)]
+    assert not unused, f"SKIP entries that match no example: {unused}"
 
 
 RUN = [e for e in EXAMPLES if not _skipped(e)]

@@ -44,8 +44,8 @@ def site(tmp_path_factory):
     """The site, built without --strict: the strict build (broken references) is CI's docs step."""
     out = tmp_path_factory.mktemp("site")
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
-    res = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--no-strict", "--clean", "--site-dir", str(out)], cwd=ROOT,
-                         capture_output=True, text=True, timeout=300, env=env)
+    res = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--no-strict", "--clean", "--site-dir", str(out)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
     assert res.returncode == 0, res.stderr[-3000:]
     return out
 

@@ -26,7 +26,8 @@ def test_help_and_argument_errors_do_not_import_jax():
 import sys, contextlib, io
 from ripjax.cli.app import main
 for argv in (["--help"], ["measure", "--help"], ["optimize", "--help"], ["measure", "--n-validation", "x"],
-             ["sweep", "--bogus"], ["sweep", "--range", "1", "-1", "--out", "s"], ["simulate", "--x0", "1,2", "--out", "s"],
+             ["sweep", "--bogus"], ["sweep", "--range", "1", "-1", "--out", "s"],
+             ["simulate", "--x0", "1,2", "--out", "s"],
              ["optimize", "--method", "cmaes", "--steps", "5", "--out", "r.json"]):
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         try:

@@ -129,7 +129,6 @@ def _run_rig(args, params, controllers, K, rig) -> int:
 
     from ..poles import format_poles
     from ..rig import rig_measures
-
     from .feedback import stage
 
     results = {}

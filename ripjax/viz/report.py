@@ -367,9 +367,8 @@ def plot_mp_panels(angles, mp: dict, caught: dict, *, title: str = "", reference
     for every held pendulum start) are still told apart: each panel shades where its set caught
     (green), held only (orange) and fell (grey), names its held and caught intervals, and shows
     ``reference`` (C2) in grey behind it."""
-    from .plots import _OUTCOME_COLORS, CAUGHT, FELL, HELD_NOT_CAUGHT, new_figure
-
     from ..metrics import FAIL_ANGLE, held_interval
+    from .plots import _OUTCOME_COLORS, CAUGHT, FELL, HELD_NOT_CAUGHT, new_figure
 
     v = np.asarray(angles, dtype=float)
     names = list(mp)
@@ -489,8 +488,8 @@ def _optimized_section(opt_path, explicit: bool, params: Params, *, resolution: 
         region_note=html.escape(f"Each panel: a {region_points[0]} × {region_points[1]} grid of starts over "
                                 f"{ax_x}(0) ∈ [{xr[0]:.3g}, {xr[1]:.3g}] rad and "
                                 f"{ax_y}(0) ∈ [{yr[0]:.3g}, {yr[1]:.3g}] "
-                                "rad/s with x1(0) = x3(0) = 0; green: caught, orange: held but not caught (not home at t_f), "
-                                "grey: fell."),
+                                "rad/s with x1(0) = x3(0) = 0; green: caught, orange: held but not caught "
+                                "(not home at t_f), grey: fell."),
         region_figures=region_figs, sweep_figures=sweep_figs)
 
 
