@@ -1,8 +1,9 @@
 """The installed package's version: the one place that asks for it.
 
 Looked up on first use (``importlib.metadata`` costs a few milliseconds, which ``import ripjax`` does not
-pay) and remembered.  ``ripjax.__version__`` is this value; modules inside the package call
-:func:`version` rather than ``from .. import __version__``, so no layer imports the package's face.
+pay) and remembered.  ``ripjax.__version__`` is this value; the layers below the entry points (``paper``,
+``viz``) call :func:`version` rather than ``from .. import __version__``, so none of them imports the
+package's face.
 """
 
 from __future__ import annotations
