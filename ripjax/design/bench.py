@@ -100,72 +100,86 @@ def browser_part(repeats: int, chromium: str) -> dict:
             pg = browser.new_page(viewport={"width": 1400, "height": 1100})
             pg.goto(srv.url)
             pg.wait_for_function(READY, timeout=120_000)
-            for n in (41, 81):
-                if n != 41:
-                    pg.locator("select[name=grid]").select_option(label=f"{n} × {n}")
-                    pg.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('status').text"
-                                         f".includes('{n} × {n} grid') && ({READY})()", timeout=120_000)
-                ts = []
-                for k in range(repeats):
-                    # drag the real pole at -4.1 to a new place on the real axis; K changes with every drag
-                    src = pg.evaluate("() => Bokeh.documents[0].get_model_by_name('poles_src').data")
-                    i = max(range(4), key=lambda j: src["x"][j] if src["kind"][j] == "real" else -1e9)
-                    x_from = src["x"][i]
-                    # at least 0.6 from the last position: a shorter move can read as a tap, not a drag
-                    x_to = round(-2.5 - 0.6 * ((k + (n == 81)) % 4) - 0.05 * k, 2)
-                    a = pg.evaluate(POS, ["splane", x_from, 0.0])
-                    b = pg.evaluate(POS, ["splane", x_to, 0.0])
-                    pg.mouse.move(*a)
-                    pg.mouse.down()
-                    for s in range(1, 6):
-                        pg.mouse.move(a[0] + (b[0] - a[0]) * s / 5, a[1])
-                        pg.wait_for_timeout(20)
-                    pg.mouse.up()
-                    t = time.perf_counter()
-                    pg.wait_for_timeout(1)
-                    # done when the numbers panel shows the gain of the new poles and nothing is pending
-                    import numpy as np
-
-                    import ripjax
-
-                    from .testing import gain
-
-                    p = ripjax.parse_poles(pg.evaluate(
-                        "() => Bokeh.documents[0].get_model_by_name('pole_input').value"))
-                    deadline = time.time() + 60
-                    while not np.any(np.isclose(p, x_to)) and time.time() < deadline:
-                        pg.wait_for_timeout(5)
-                        p = ripjax.parse_poles(pg.evaluate(
-                            "() => Bokeh.documents[0].get_model_by_name('pole_input').value"))
-                    K = gain(p)
-                    key = f"{K[0]:.4g}"
-                    pg.wait_for_function(SHOWS, arg=key, timeout=60_000, polling=5)
-                    ts.append(time.perf_counter() - t)
-                out[f"drag_to_map_numbers_{n}_s"] = statistics.median(ts)
-                out[f"drag_to_map_numbers_{n}_max_s"] = max(ts)
-            ts = []
-            for k in range(repeats):
-                x = 0.2 + 0.15 * k
-                pg.wait_for_timeout(400)  # a quicker second click would be a double tap
-                title = pg.evaluate("() => Bokeh.documents[0].get_model_by_name('resp_angles').title.text")
-                a = pg.evaluate(POS, ["region_map", x, 0.4])
-                pg.mouse.click(*a)
-                t = time.perf_counter()
-                try:
-                    pg.wait_for_function(f"(old) => Bokeh.documents[0].get_model_by_name('resp_angles').title.text"
-                                         f" !== old && ({READY})()", arg=title, timeout=20_000, polling=5)
-                except Exception:
-                    pg.screenshot(path="/tmp/bench_fail.png")
-                    print(a, title, pg.evaluate("() => Bokeh.documents[0].get_model_by_name('status').text"))
-                    raise
-                ts.append(time.perf_counter() - t)
-            out["click_to_response_s"] = statistics.median(ts)
-            out["click_to_response_max_s"] = max(ts)
+            out.update(_time_drags(pg, repeats))
+            out.update(_time_clicks(pg, repeats))
         finally:
             srv.stop()
             browser.close()
     return out
 
+
+def _time_drags(pg, repeats: int) -> dict:
+    """Drag a real pole ``repeats`` times on a 41 x 41 and an 81 x 81 map: seconds until the map and the
+    numbers show the new gain (median and maximum)."""
+    out = {}
+    for n in (41, 81):
+        if n != 41:
+            pg.locator("select[name=grid]").select_option(label=f"{n} × {n}")
+            pg.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('status').text"
+                                 f".includes('{n} × {n} grid') && ({READY})()", timeout=120_000)
+        ts = []
+        for k in range(repeats):
+            # drag the real pole at -4.1 to a new place on the real axis; K changes with every drag
+            src = pg.evaluate("() => Bokeh.documents[0].get_model_by_name('poles_src').data")
+            i = max(range(4), key=lambda j: src["x"][j] if src["kind"][j] == "real" else -1e9)
+            x_from = src["x"][i]
+            # at least 0.6 from the last position: a shorter move can read as a tap, not a drag
+            x_to = round(-2.5 - 0.6 * ((k + (n == 81)) % 4) - 0.05 * k, 2)
+            a = pg.evaluate(POS, ["splane", x_from, 0.0])
+            b = pg.evaluate(POS, ["splane", x_to, 0.0])
+            pg.mouse.move(*a)
+            pg.mouse.down()
+            for s in range(1, 6):
+                pg.mouse.move(a[0] + (b[0] - a[0]) * s / 5, a[1])
+                pg.wait_for_timeout(20)
+            pg.mouse.up()
+            t = time.perf_counter()
+            pg.wait_for_timeout(1)
+            # done when the numbers panel shows the gain of the new poles and nothing is pending
+            import numpy as np
+
+            import ripjax
+
+            from .testing import gain
+
+            p = ripjax.parse_poles(pg.evaluate(
+                "() => Bokeh.documents[0].get_model_by_name('pole_input').value"))
+            deadline = time.time() + 60
+            while not np.any(np.isclose(p, x_to)) and time.time() < deadline:
+                pg.wait_for_timeout(5)
+                p = ripjax.parse_poles(pg.evaluate(
+                    "() => Bokeh.documents[0].get_model_by_name('pole_input').value"))
+            K = gain(p)
+            key = f"{K[0]:.4g}"
+            pg.wait_for_function(SHOWS, arg=key, timeout=60_000, polling=5)
+            ts.append(time.perf_counter() - t)
+        out[f"drag_to_map_numbers_{n}_s"] = statistics.median(ts)
+        out[f"drag_to_map_numbers_{n}_max_s"] = max(ts)
+    return out
+
+
+def _time_clicks(pg, repeats: int) -> dict:
+    """Click the region map ``repeats`` times: seconds until the time response is the new start's."""
+    out = {}
+    ts = []
+    for k in range(repeats):
+        x = 0.2 + 0.15 * k
+        pg.wait_for_timeout(400)  # a quicker second click would be a double tap
+        title = pg.evaluate("() => Bokeh.documents[0].get_model_by_name('resp_angles').title.text")
+        a = pg.evaluate(POS, ["region_map", x, 0.4])
+        pg.mouse.click(*a)
+        t = time.perf_counter()
+        try:
+            pg.wait_for_function(f"(old) => Bokeh.documents[0].get_model_by_name('resp_angles').title.text"
+                                 f" !== old && ({READY})()", arg=title, timeout=20_000, polling=5)
+        except Exception:
+            pg.screenshot(path="/tmp/bench_fail.png")
+            print(a, title, pg.evaluate("() => Bokeh.documents[0].get_model_by_name('status').text"))
+            raise
+        ts.append(time.perf_counter() - t)
+    out["click_to_response_s"] = statistics.median(ts)
+    out["click_to_response_max_s"] = max(ts)
+    return out
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m ripjax.design.bench", description=__doc__.splitlines()[0])
