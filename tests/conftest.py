@@ -24,6 +24,11 @@ _CACHE = os.environ.get("RIPJAX_TEST_CACHE_DIR") or str(Path(__file__).resolve()
 os.environ["RIPJAX_CACHE_DIR"] = _CACHE  # inherited by every subprocess and read by in-process CLI runs
 jax.config.update("jax_compilation_cache_dir", _CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+# start JAX's backends now, with one CPU device: an in-process CLI run (an entry point) would otherwise ask
+# for one device per core if it were the first to touch JAX in a worker, and every later test of that
+# worker would run sharded over two devices (which moves some results by an ulp and breaks test_sharding's
+# one-device reference), depending on the order xdist hands out the tests
+jax.devices()
 
 import pytest  # noqa: E402
 
