@@ -96,7 +96,7 @@ def main(argv=None) -> int:
         print(f"== {name}: gradient search ({steps} steps)", flush=True)
         gpath = sdir / f"{name}_gradient.json"
         if not gpath.exists():
-            run_search(s, gpath, resume=checkpoint_path(gpath).exists())
+            run_search(s, gpath, resume=checkpoint_path(gpath).exists(), progress=True)
             checkpoint_path(gpath).unlink(missing_ok=True)
         grad = json.loads(gpath.read_text())
         budget = grad["wall_s"]

@@ -1,8 +1,9 @@
 """The paper's reproduction as data: the numbers it prints, its two sweeps and the claim records.
 
-The public face (each name imported on first use): :func:`reproduce` / :func:`compute_reproduction`
-(:class:`Reproduction`, :class:`Claim`), :func:`run_experiment` (the sweeps of Figs. 11-14) and
-:func:`paper_gains`.  Anything else is imported from its module.
+The public face (each name imported on first use): :func:`~ripjax.paper.reproduce.reproduce` and
+:func:`~ripjax.paper.reproduce.compute_reproduction` (:class:`~ripjax.paper.reproduce.Reproduction`,
+:class:`~ripjax.paper.reproduce.Claim`), :func:`~ripjax.paper.experiments.run_experiment` (the sweeps of
+Figs. 11-14) and :func:`~ripjax.paper.experiments.paper_gains`.  Anything else is imported from its module.
 """
 
 from .._lazy import face as _face

@@ -1,10 +1,13 @@
 """The pole search: the design space, the problems, one search driver and the searches built on it.
 
-The public face (each name imported on first use): the design space (:class:`DesignBox`, ``theta`` <->
-poles), the states (:class:`RegionBox`, :func:`sobol_states`) and measures of a result, the driver
-(:func:`run_gradient`, :func:`run_zeroth_order`, :class:`SearchState`), the searches (:func:`run_search`
-on the ideal loop, :func:`run_baseline`, :func:`run_robust_gradient` / :func:`run_robust_cmaes` on the
-rig) and the objective's pieces the benchmarks time (:func:`make_value_and_grad`, :func:`surrogate_batch`).
+The public face (each name imported on first use): the design space
+(:class:`~ripjax.search.space.DesignBox`, ``theta`` <-> poles), the states
+(:class:`~ripjax.search.problem.RegionBox`, :func:`~ripjax.search.problem.sobol_states`) and measures of a
+result, the driver (:func:`~ripjax.search.driver.run_gradient`, :func:`~ripjax.search.driver.run_zeroth_order`,
+:class:`~ripjax.search.driver.SearchState`), the searches (:func:`~ripjax.search.gradient.run_search` on
+the ideal loop, :func:`~ripjax.search.baselines.run_baseline`, :func:`~ripjax.search.robust.run_robust_gradient`
+and :func:`~ripjax.search.robust.run_robust_cmaes` on the rig) and the objective's pieces the benchmarks
+time (:func:`~ripjax.search.gradient.make_value_and_grad`, :func:`~ripjax.search.surrogate.surrogate_batch`).
 Anything else is imported from its module.
 """
 

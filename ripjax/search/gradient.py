@@ -281,8 +281,7 @@ class IdealProblem:
         return self._V
 
     def gain(self, theta):
-        s = self.settings
-        return gain_from_theta(jnp.asarray(theta, self.dtype), s.params, s.box, self.lin)
+        return gain_from_theta(jnp.asarray(theta, self.dtype), self.settings.params, self.settings.box, self.lin)
 
     def train_score(self, theta) -> float:
         return hard_objective(self.gain(theta), self.X, self.settings)
@@ -375,7 +374,7 @@ def _progress_bar(s: SearchSettings, initial: int):
 
 
 def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoint_every: int = 1,
-               progress: bool = True, final_measures: bool = True, stop_after: int | None = None,
+               progress: bool = False, final_measures: bool = True, stop_after: int | None = None,
                budget_s: float | None = None) -> dict:
     """Run (or resume) the gradient search and write the result JSON to ``out``.
 
@@ -384,7 +383,8 @@ def run_search(settings: SearchSettings, out, *, resume: bool = False, checkpoin
     past ``budget_s`` seconds, not counting the first step of this call (which compiles); the result
     then says ``"stopped_by": "budget_s"`` and records the steps done.  ``result["improved"]`` is
     ``False`` when the kept iterate is the start (the search found nothing better on the training
-    states).  ``progress``: the start's and the final measures' lines and a progress bar on stderr.
+    states).  ``progress=True``: the start's and the final measures' lines and a progress bar on stderr
+    (quiet by default, as the library is; the CLI turns it on).
 
     ``stop_after`` ends the run early after that many steps *in this call* (for tests of resume);
     the checkpoint then lets a later call finish it.  Returns the result dictionary.  The loop is

@@ -1,8 +1,10 @@
 """Figures, the animation and the HTML report: draws what the lower layers computed.
 
 The public face (each name imported on first use; importing it chooses no Matplotlib backend): the
-region maps and MP curves of :mod:`~ripjax.viz.plots`, the paper's figures (:func:`write_reproduction`),
-:func:`animate`, :func:`build_report` and the search figures (:func:`make_figures`, :func:`write_table`).
+region maps and MP curves of :mod:`~ripjax.viz.plots`, the paper's figures
+(:func:`~ripjax.viz.paper_figures.write_reproduction`), the animation (:mod:`~ripjax.viz.animate`),
+:func:`~ripjax.viz.report.build_report` and the search figures
+(:func:`~ripjax.viz.search_figures.make_figures`, :func:`~ripjax.viz.search_figures.write_table`).
 Anything else is imported from its module.
 """
 
