@@ -19,6 +19,7 @@ Stages (each writes whole files under ``results/furuta/``, temporary file then r
 * ``kf``: C1 and C2 if Table 1's Kf is back-EMF damping on the arm rate instead of a spring on the angle (the
   poles placed on that model's linearisation): reaches on the two axes and the box's held / caught fractions
   (``kf_back_emf.json``, docs/reproduction.md).
+* ``response``: trajectories of ``furuta_caught`` and ``furuta_caught_u_max_10`` (``responses.png``).
 * ``pointmass``: the point-mass variant against the uniform rod (``point_mass.json``).
 * ``agree``: float64 verdicts of the full model at Table 1 against the independent NumPy implementation
   (``ripjax.search.verify.numpy_rk4_outcomes``: generic Euler-Lagrange form, ``numpy.linalg.solve``) on random
@@ -80,7 +81,8 @@ def _shipped() -> dict:
 
 
 def _size(args, key):
-    return SIZES[key][1 if args.quick else 0]
+    override = getattr(args, key, None)
+    return override if override is not None else SIZES[key][1 if args.quick else 0]
 
 
 def _machine() -> str:
@@ -97,6 +99,8 @@ def stage_search(args) -> dict:
     shipped, found = _shipped(), {}
     # both start from optimized:rig_robust, the shipped set that catches most on the full model (furuta_table.md)
     for name, u_max, init in (("furuta_caught", None, "rig_robust"), ("furuta_caught_u_max_10", 10.0, "rig_robust")):
+        if args.only and name not in args.only:
+            continue
         t0 = time.perf_counter()
         s = SearchSettings(init=format_poles(_poles(shipped[init])), objective="caught", u_max=u_max, params=FULL,
                            n_train=_size(args, "n_train"), n_validation=_size(args, "n_validation"))
@@ -109,6 +113,8 @@ def stage_search(args) -> dict:
     for name, preset in PRESETS.items():
         jobs.append((name, load_params(preset), load_rig(preset), poles_to_theta(ripjax.C2), "C2"))
     for name, nominal, rig, theta0, init in jobs:
+        if args.only and name not in args.only:
+            continue
         t0 = time.perf_counter()
         X = _default_states(_size(args, "rig_states"), seed=1)
         plants = sample_plants(_size(args, "plants"), rig.tolerance_map(), seed=100, nominal=nominal)
@@ -123,10 +129,21 @@ def stage_search(args) -> dict:
         m = r["measures"]
         print(f"{name}: held-out mean {m['caught_mean']:.3f}, worst {m['caught_worst']:.3f} "
               f"({r['wall_total_s']:.0f} s)", flush=True)
-    _write(OUT / "search.json", json.dumps({**found, "command": _command(args), "machine": _machine()}, indent=1))
+    prev = json.loads((OUT / "search.json").read_text()) if args.only and (OUT / "search.json").exists() else {}
+    runs = {k: v for k, v in prev.items() if k not in ("command", "machine")}
+    for name in found:  # each run keeps the command that made it
+        found[name]["command"] = _command(args)
+    _write(OUT / "search.json", json.dumps({**runs, **found, "command": _command(args), "machine": _machine()},
+                                           indent=1))
     if not args.quick:
         _ship(found, args)
     return found
+
+
+def stage_ship(args) -> None:
+    """The optimized: entries from ``search.json`` (what ``search`` does at its end, for a search that ran)."""
+    found = json.loads((OUT / "search.json").read_text())
+    _ship({k: v for k, v in found.items() if isinstance(v, dict) and "theta" in v}, args)
 
 
 def _ship(found: dict, args) -> None:
@@ -134,12 +151,15 @@ def _ship(found: dict, args) -> None:
     for name, r in found.items():
         e = {"poles": [[float(z.real), float(z.imag)] for z in theta_to_poles(r["theta"])],
              "K": [float(v) for v in r["K"]], "objective": "caught", "method": r.get("method", "cmaes"),
-             "init": r["init_entry"], "command": _command(args), "machine": _machine()}
+             "init": r["init_entry"], "command": r.get("command", _command(args)), "machine": _machine(),
+             "training": {"evaluations": _size(args, "rig_evaluations" if "rig" in r else "evaluations"),
+                          "n_train": _size(args, "rig_states" if "rig" in r else "n_train"),
+                          "plants": _size(args, "plants") if "rig" in r else None}}
         if "rig" in r:
             e.update(u_max=r["rig"]["u_max"], rig=r["rig"], params=r["params"], robust_measures=r["measures"],
                      objective="caught on the rig: 0.5 mean + 0.5 mean of the worst quarter of the training plants")
         else:
-            e.update(u_max=r["settings"]["u_max"], params=FULL.to_dict(), **{k: r["measures"][k] for k in
+            e.update(u_max=10.0 if name.endswith("u_max_10") else None, params=FULL.to_dict(), **{k: r["measures"][k] for k in
                      ("held", "caught", "peak_u_V", "arm_travel_rad", "settling_time_s", "n_validation")})
         entries[name] = e
     for f in (ROOT / "results" / "optimized_poles.json", ROOT / "ripjax" / "data" / "optimized_poles.json"):
@@ -280,7 +300,10 @@ def stage_kf(args) -> dict:
             mp2 = np.asarray(ripjax.max_pendulum_angle(K, np.stack([0 * d, d, 0 * d, 0 * d], 1), params=p))
             mp1 = np.asarray(ripjax.max_pendulum_angle(K, np.stack([d * 2, 0 * d, 0 * d, 0 * d], 1), params=p))
             v = verdicts(K, X, params=p)
+            v10 = verdicts(K, X, params=p, u_max=10.0)
             row[name] = {"K": K.tolist(), "reach_x2_held": _reach(d, mp2 < np.pi),
+                         "held_box_10V": float(v10.held.mean()), "caught_box_10V": float(v10.caught.mean()),
+                         "peak_u_V_p50": float(np.median(v.peak_u)), "peak_u_V_p90": float(np.quantile(v.peak_u, 0.9)),
                          "reach_x1_held_up_to_3rad": float(_reach(2 * d, mp1 < np.pi)),
                          "held_box": float(v.held.mean()), "caught_box": float(v.caught.mean())}
         out[label] = row
@@ -316,6 +339,41 @@ def stage_pointmass(args) -> dict:
     return out
 
 
+def stage_response(args) -> dict:
+    """Trajectories of the new sets on the full model from a few starts (arm travel, voltage): ``responses.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shipped = _shipped()
+    starts = [[0.0, 0.35, 0.0, 0.0], [0.0, 0.7, 0.0, 0.0], [1.0, -0.3, 2.0, 3.0], [-2.0, 0.2, -3.0, -6.0]]
+    fig, axes = plt.subplots(3, 2, figsize=(10, 7.5), sharex=True)
+    out = {}
+    for col, (name, u) in enumerate((("furuta_caught", None), ("furuta_caught_u_max_10", 10.0))):
+        K = _K(_poles(shipped[name]), FULL)
+        tr = ripjax.simulate(K, np.array(starts), params=FULL, u_max=u)
+        x, uu = np.asarray(tr.x), np.asarray(tr.u)
+        out[name] = [{"x0": s0, "max_abs_x1": float(np.abs(x[i, :, 0]).max()), "max_abs_u": float(np.abs(uu[i]).max()),
+                      "x_final": x[i, -1].tolist(), "verdict": int(np.asarray(tr.verdict)[i])}
+                     for i, s0 in enumerate(starts)]
+        for i, s0 in enumerate(starts):
+            for row, (y, lab) in enumerate(((x[i, :, 0], "x1 arm [rad]"), (x[i, :, 1], "x2 pendulum [rad]"),
+                                            (uu[i], "u [V]"))):
+                axes[row, col].plot(tr.t, y, lw=1, label=str(s0) if row == 0 else None)
+                axes[row, col].set_ylabel(lab)
+        axes[0, col].set_title(f"optimized:{name}, full model" + (" (10 V)" if u else " (no limit)"))
+        axes[0, col].legend(fontsize=7)
+        axes[2, col].set_xlabel("t [s]")
+    fig.tight_layout()
+    tmp = OUT / "responses.tmp.png"
+    fig.savefig(tmp, dpi=90)
+    os.replace(tmp, OUT / "responses.png")
+    _write(OUT / "responses.json", json.dumps({**out, "command": _command(args), "machine": _machine()}, indent=1))
+    print(json.dumps(out)[:1500])
+    return out
+
+
 def _reach(d, ok):
     """The largest |d| such that every start of the grid with a smaller |d| is ok (from 0 outwards)."""
     order = np.argsort(np.abs(d))
@@ -324,15 +382,24 @@ def _reach(d, ok):
 
 
 def _command(args) -> str:
-    return "python experiments/furuta.py" + (" --quick" if args.quick else "") + f" --stage {args.stage}"
+    extra = "".join(f" --{k.replace('_', '-')} {getattr(args, k)}" for k in ("plants", "rig_states", "rig_evaluations")
+                    if getattr(args, k, None) is not None)
+    only = f" --only {' '.join(args.only)}" if args.only else ""
+    return "python experiments/furuta.py" + (" --quick" if args.quick else "") + f" --stage {args.stage}" + extra + only
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run); writes no optimized: entries")
-    ap.add_argument("--stage", default="all", choices=["all", "search", "table", "figure", "agree", "kf", "pointmass"])
+    ap.add_argument("--stage", default="all", choices=["all", "search", "ship", "table", "figure", "agree", "kf", "pointmass", "response"])
+    ap.add_argument("--only", nargs="+", default=None, help="search: only these entries (the others are kept)")
+    ap.add_argument("--plants", type=int, default=None, help="rig searches: training plants (default 48)")
+    ap.add_argument("--rig-states", type=int, default=None, help="rig searches: training states (default 96)")
+    ap.add_argument("--rig-evaluations", type=int, default=None, help="rig searches: CMA-ES evaluations (default 97)")
     args = ap.parse_args(argv)
-    for stage in ("search", "table", "figure", "agree", "kf", "pointmass"):
+    for stage in ("search", "ship", "table", "figure", "agree", "kf", "pointmass", "response"):
+        if stage == "ship" and args.stage != "ship":  # the search ships its own entries
+            continue
         if args.stage in (stage, "all"):
             t0 = time.perf_counter()
             globals()[f"stage_{stage}"](args)
