@@ -19,6 +19,7 @@ Stages (each writes whole files under ``results/furuta/``, temporary file then r
 * ``kf``: C1 and C2 if Table 1's Kf is back-EMF damping on the arm rate instead of a spring on the angle (the
   poles placed on that model's linearisation): reaches on the two axes and the box's held / caught fractions
   (``kf_back_emf.json``, docs/reproduction.md).
+* ``presets``: C2 and each preset's robust set on the preset's own rig (``presets.json``).
 * ``response``: trajectories of ``furuta_caught`` and ``furuta_caught_u_max_10`` (``responses.png``).
 * ``pointmass``: the point-mass variant against the uniform rod (``point_mass.json``).
 * ``agree``: float64 verdicts of the full model at Table 1 against the independent NumPy implementation
@@ -374,6 +375,21 @@ def stage_response(args) -> dict:
     return out
 
 
+def stage_presets(args) -> dict:
+    """C2 and each preset's robust set on that preset's rig (held-out plants, seed 0): ``presets.json``."""
+    shipped, out = _shipped(), {}
+    for name, preset in PRESETS.items():
+        nominal, rig = load_params(preset), load_rig(preset)
+        for label, poles in (("C2", ripjax.C2), (f"optimized:{name}", _poles(shipped[name]))):
+            m = rig_measures(_K(poles, nominal), rig, M=_size(args, "table_plants"), seed=0,
+                             n_states=_size(args, "table_rig_states"), params=nominal)
+            out[f"{preset}: {label}"] = {k: m[k] for k in ("caught_mean", "caught_worst", "caught_nominal_rig",
+                                                           "caught_ideal", "held_ideal", "M", "n_states")}
+            print(preset, label, out[f"{preset}: {label}"], flush=True)
+    _write(OUT / "presets.json", json.dumps({**out, "command": _command(args), "machine": _machine()}, indent=1))
+    return out
+
+
 def _reach(d, ok):
     """The largest |d| such that every start of the grid with a smaller |d| is ok (from 0 outwards)."""
     order = np.argsort(np.abs(d))
@@ -391,13 +407,13 @@ def _command(args) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run); writes no optimized: entries")
-    ap.add_argument("--stage", default="all", choices=["all", "search", "ship", "table", "figure", "agree", "kf", "pointmass", "response"])
+    ap.add_argument("--stage", default="all", choices=["all", "search", "ship", "table", "figure", "agree", "kf", "pointmass", "response", "presets"])
     ap.add_argument("--only", nargs="+", default=None, help="search: only these entries (the others are kept)")
     ap.add_argument("--plants", type=int, default=None, help="rig searches: training plants (default 48)")
     ap.add_argument("--rig-states", type=int, default=None, help="rig searches: training states (default 96)")
     ap.add_argument("--rig-evaluations", type=int, default=None, help="rig searches: CMA-ES evaluations (default 97)")
     args = ap.parse_args(argv)
-    for stage in ("search", "ship", "table", "figure", "agree", "kf", "pointmass", "response"):
+    for stage in ("search", "ship", "table", "figure", "agree", "kf", "pointmass", "response", "presets"):
         if stage == "ship" and args.stage != "ship":  # the search ships its own entries
             continue
         if args.stage in (stage, "all"):
