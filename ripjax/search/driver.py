@@ -120,13 +120,14 @@ def _better(scored: Scored | None, best: dict | None) -> bool:
 
 def _gradient_step(problem, optimizer, state: SearchState, k, fraction, score_before, scoring, hyperparams):
     temps = problem.temperatures(k, fraction)
-    if hyperparams is not None:  # optax.inject_hyperparams: the schedule sets them in the state
-        state.opt_state.hyperparams.update(hyperparams(k, fraction))
+    opt_state = state.opt_state
+    if hyperparams is not None:  # optax.inject_hyperparams: the schedule sets them, in a new state
+        opt_state = opt_state._replace(hyperparams={**opt_state.hyperparams, **hyperparams(k, fraction)})
     t0 = time.perf_counter()
     pre = problem.score(state.theta) if score_before and scoring else None
     grad, value = problem.value_and_grad(state.theta, temps)
     grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
-    updates, opt_state = optimizer.update(-grad, state.opt_state, state.theta)  # ascent
+    updates, opt_state = optimizer.update(-grad, opt_state, state.theta)  # ascent
     theta = optax.apply_updates(state.theta, updates)
     jax.block_until_ready(theta)
     wall = state.wall_s + time.perf_counter() - t0
