@@ -61,7 +61,8 @@ def main(argv=None):
     out = {"n": args.n, "repeats": args.repeats, "precision": "float64" if args.float64 else "float32",
            "paper_s": t_paper, "furuta_s": t_full, "paper_loops_per_s": args.n / t_paper,
            "furuta_loops_per_s": args.n / t_full, "furuta_over_paper_time": t_full / t_paper,
-           "furuta_with_coulomb_and_deadband_s": t_fric, "furuta_with_coulomb_and_deadband_over_paper_time": t_fric / t_paper,
+           "furuta_with_coulomb_and_deadband_s": t_fric,
+           "furuta_with_coulomb_and_deadband_over_paper_time": t_fric / t_paper,
            "devices": jax.device_count(), "machine": f"{platform.node()} {platform.processor() or platform.machine()}",
            "command": "python benchmarks/furuta_cost.py" + (" --float64" if args.float64 else "")}
     print(json.dumps(out, indent=1))

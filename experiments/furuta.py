@@ -6,7 +6,8 @@ Stages (each writes whole files under ``results/furuta/``, temporary file then r
 
 * ``search``: CMA-ES (``ripjax.search.baselines.run_baseline`` and ``ripjax.search.robust.run_robust_cmaes``),
   budgets in evaluations, on the full model: caught at Table 1 (no limit; 10 V), from ``optimized:rig_robust``
-  (of the shipped sets the one that catches most on the full model); rig-robust at Table 1 (default rig), from ``optimized:rig_robust``; and on each preset
+  (of the shipped sets the one that catches most on the full model); rig-robust at Table 1 (default rig), from
+  ``optimized:rig_robust``; and on each preset
   (``srv02-rotpen``, ``qube-servo-2``) with its own rig profile, from C2.  K is always placed on the nominal
   plant's linearisation.  The results become the ``furuta_caught``, ``furuta_caught_u_max_10``,
   ``furuta_rig_robust``, ``srv02_rotpen_rig_robust`` and ``qube_servo_2_rig_robust`` entries of
@@ -87,7 +88,8 @@ def _size(args, key):
 
 
 def _machine() -> str:
-    return f"{platform.node()}, {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, jax {jax.__version__}"
+    cpu = platform.processor() or platform.machine()
+    return f"{platform.node()}, {os.cpu_count()} CPUs, {cpu}, jax {jax.__version__}"
 
 
 # ------------------------------------------------------------------------------------------------
@@ -119,7 +121,8 @@ def stage_search(args) -> dict:
         t0 = time.perf_counter()
         X = _default_states(_size(args, "rig_states"), seed=1)
         plants = sample_plants(_size(args, "plants"), rig.tolerance_map(), seed=100, nominal=nominal)
-        r = run_robust_cmaes(np.asarray(theta0, float), X, plants, None, rig, evaluations=_size(args, "rig_evaluations"),
+        r = run_robust_cmaes(np.asarray(theta0, float), X, plants, None, rig,
+                             evaluations=_size(args, "rig_evaluations"),
                              popsize=8, nominal=nominal)
         K = np.asarray(r["K"])
         r["measures"] = rig_measures(K, rig, M=_size(args, "table_plants"), seed=0,
@@ -160,7 +163,8 @@ def _ship(found: dict, args) -> None:
             e.update(u_max=r["rig"]["u_max"], rig=r["rig"], params=r["params"], robust_measures=r["measures"],
                      objective="caught on the rig: 0.5 mean + 0.5 mean of the worst quarter of the training plants")
         else:
-            e.update(u_max=10.0 if name.endswith("u_max_10") else None, params=FULL.to_dict(), **{k: r["measures"][k] for k in
+            e.update(u_max=10.0 if name.endswith("u_max_10") else None, params=FULL.to_dict(),
+                     **{k: r["measures"][k] for k in
                      ("held", "caught", "peak_u_V", "arm_travel_rad", "settling_time_s", "n_validation")})
         entries[name] = e
     for f in (ROOT / "results" / "optimized_poles.json", ROOT / "ripjax" / "data" / "optimized_poles.json"):
@@ -407,7 +411,8 @@ def _command(args) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run); writes no optimized: entries")
-    ap.add_argument("--stage", default="all", choices=["all", "search", "ship", "table", "figure", "agree", "kf", "pointmass", "response", "presets"])
+    ap.add_argument("--stage", default="all", choices=["all", "search", "ship", "table", "figure", "agree", "kf",
+                                                       "pointmass", "response", "presets"])
     ap.add_argument("--only", nargs="+", default=None, help="search: only these entries (the others are kept)")
     ap.add_argument("--plants", type=int, default=None, help="rig searches: training plants (default 48)")
     ap.add_argument("--rig-states", type=int, default=None, help="rig searches: training states (default 96)")

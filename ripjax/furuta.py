@@ -58,7 +58,8 @@ class FurutaConstants(NamedTuple):
 
 def furuta_constants(params, b2=None) -> FurutaConstants:
     """:class:`FurutaConstants` of a :class:`~ripjax.Params` whose model is ``"furuta"`` or
-    ``"furuta_point_mass"``; ``b2`` overrides the lean inertia (``b2=0`` gives the paper's eqs. 4-8).  ``friction`` is ``False`` when ``params.has_coulomb_or_deadband()`` says the
+    ``"furuta_point_mass"``; ``b2`` overrides the lean inertia (``b2=0`` gives the paper's eqs. 4-8).
+    ``friction`` is ``False`` when ``params.has_coulomb_or_deadband()`` says the
     Coulomb torques and the dead-band are all known to be 0 (their terms are then left out of the compiled
     step)."""
     m, L, r = params.m, params.L, params.r

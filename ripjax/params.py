@@ -40,6 +40,13 @@ numbers at the top level (the paper's Table 1 ships as ``ripjax/data/paper_param
     Km = 0.1513    # motor torque per volt [N m/V]
     Kf = 0.0805    # torsional spring on the arm angle [N m/rad]
 
+The full rigid-body model (docs/furuta.md) is selected by a ``model = "furuta"`` line (or
+``"furuta_point_mass"``); it takes the same eight keys and optionally ``Bp`` (pendulum viscous friction,
+N m s/rad), ``tau_c_arm``/``tau_c_pend`` (Coulomb torques, N m) and ``u_deadband`` (V), all 0 by default and
+refused under the paper's model.  :func:`load_params` also takes a preset's name (:func:`preset_names`:
+``"srv02-rotpen"``, ``"qube-servo-2"``).  The model is a *static* field of :class:`Params` (the PyTree's
+auxiliary data): ``jit`` specialises on it, and the paper's model keeps Table 1's eight leaves.
+
 :func:`load_params` checks the file (readable TOML, no missing or unknown keys, numbers only) and
 :class:`ripjax.Params` checks the physics (finite, positive masses and lengths, ...); every problem is
 one :class:`~ripjax.errors.InputError` line (a ``ValueError``) that names the file.
@@ -68,6 +75,7 @@ import jax
 import numpy as np
 
 from .errors import InputError
+from .presets import PRESETS_DIR, preset_names, resolve_params_path
 
 __all__ = ["Params", "PAPER_PARAMS", "PARAM_UNITS", "PARAM_BOUND", "PAPER_PARAMS_FILE", "load_params", "MODELS",
            "PAPER_KEYS", "FURUTA_KEYS", "model_keys", "preset_names", "PRESETS_DIR",
@@ -380,27 +388,6 @@ def params_from_mapping(data, source: str = "parameters") -> Params:
         raise InputError(f"{source}: {exc}") from None
 
 
-PRESETS_DIR = Path(str(resources.files("ripjax") / "data" / "presets"))
-"""Where the shipped plant presets live (``<name>.toml``, each value with its source)."""
-
-
-def preset_names() -> list:
-    """The names of the shipped plant presets (``--params NAME``)."""
-    return sorted(p.stem for p in PRESETS_DIR.glob("*.toml"))
-
-
-def _resolve(path) -> Path:
-    """A parameter file path, or a preset's file for a bare preset name."""
-    p = Path(path)
-    if p.exists() or p.suffix or len(p.parts) != 1:
-        return p
-    names = preset_names()
-    if p.name in names:
-        return PRESETS_DIR / f"{p.name}.toml"
-    raise InputError(f"unknown preset or parameter file {str(path)!r}; known presets: {', '.join(names)} "
-                     f"(or the path of a TOML file)")
-
-
 MAX_PARAMS_FILE_BYTES = 1 << 20
 """The largest parameter file read (1 MiB)."""
 
@@ -420,7 +407,7 @@ def load_params(path) -> Params:
         >>> load_params(PAPER_PARAMS_FILE) == PAPER_PARAMS
         True
     """
-    p = _resolve(path)
+    p = resolve_params_path(path)
     if not p.exists():
         raise InputError(f"parameter file {p} not found")
     if not p.is_file():

@@ -71,7 +71,7 @@ def test_independent_numpy_transcription_agrees_on_states_and_trajectories(x64, 
     rng = np.random.default_rng(0)
     X = rng.uniform(-4, 4, size=(64, 4))
     U = rng.uniform(-10, 10, 64)
-    mine = np.stack([np.asarray(ripjax.dynamics(jnp.asarray(x), u, p)) for x, u in zip(X[:8], U[:8])])
+    mine = np.stack([np.asarray(ripjax.dynamics(jnp.asarray(x), u, p)) for x, u in zip(X[:8], U[:8], strict=True)])
     np.testing.assert_allclose(mine, numpy_furuta_dynamics(X[:8], U[:8], p, exact_sign=False), rtol=1e-11,
                                atol=1e-11)
     K = _K(p.replace(u_deadband=0.0))  # at u = 0 the dead-band has no slope: place on the plant without it
@@ -101,7 +101,7 @@ def test_dop853_agrees_on_verdicts_near_the_caught_boundary(x64):
     K = _K(FULL)
     X, ok = boundary_states(K, None, 6, pool=512, criterion="caught", params=FULL)
     assert ok.any() and (~ok).any()  # both sides of the boundary
-    agree = [reference_verdict(K, x, None, params=FULL)["caught"] == bool(o) for x, o in zip(X, ok)]
+    agree = [reference_verdict(K, x, None, params=FULL)["caught"] == bool(o) for x, o in zip(X, ok, strict=True)]
     assert sum(agree) >= 5
 
 

@@ -18,7 +18,7 @@ LAYER = {"core": 0, "paper": 1, "search": 1, "viz": 2, "cli": 3, "design": 3}
 """Rank of each layer; a module may import its own rank or lower."""
 
 CORE_RULES = {
-    "ripjax.model": {"allowed": {"ripjax.params", "ripjax._checks", "ripjax.errors"}},
+    "ripjax.model": {"allowed": {"ripjax.params", "ripjax._checks", "ripjax.errors", "ripjax.furuta"}},
     "ripjax.place": {"forbidden": {"ripjax.closed_loop", "ripjax.metrics"}},
     "ripjax.linearize": {"forbidden": {"ripjax.closed_loop", "ripjax.metrics"}},
 }
