@@ -126,3 +126,36 @@ def test_optimize_rig_designs_around_the_given_plant(here, tmp_path):
     m = res["robust_measures"]
     assert m["caught_per_plant"] == ref["caught_per_plant"]  # the held-out plants are drawn around the full model
     assert ref["caught_per_plant"] != paper["caught_per_plant"] or ref["caught_ideal"] != paper["caught_ideal"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["simulate", "--params", "srv-02"], "unknown preset or parameter file 'srv-02'; known presets: qube-servo-2, "
+                                         "srv02-rotpen"),
+    (["simulate", "--rig", "qube2"], "unknown rig profile 'qube2'; known: default, qube-servo-2, srv02-rotpen"),
+    (["sweep", "--params", "{tmp}/paper_bp.toml"], "'Bp' belong to the full model"),
+    (["measure", "--params", "{tmp}/lagrange.toml"], "unknown model 'lagrange'"),
+    (["simulate", "--rig", "{tmp}/tol.toml"], "tolerance.Bp must be a fraction in [0, 1), got 1.2"),
+])
+def test_bad_full_model_input_is_one_line_exit_2_and_writes_nothing(here, capsys, args, message):
+    table = "\n".join(f"{k} = {v}" for k, v in PAPER_PARAMS.to_dict().items()) + "\n"
+    (here / "paper_bp.toml").write_text(table + "Bp = 0.001\n")
+    (here / "lagrange.toml").write_text('model = "lagrange"\n' + table)
+    (here / "tol.toml").write_text("[tolerance]\nBp = 1.2\n")
+    argv = [a.replace("{tmp}", str(here)) for a in args] + ["--out", "out"]
+    assert run_here(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not (here / "out").exists()
+
+
+def test_the_gradient_search_runs_on_the_full_model(here, tmp_path):
+    f = tmp_path / "full.toml"
+    f.write_text('model = "furuta"\n' + "\n".join(f"{k} = {v}" for k, v in PAPER_PARAMS.to_dict().items()) + "\n")
+    argv = ["optimize", "--params", str(f), "--steps", "2", "--n-train", "16", "--n-validation", "16",
+            "--t-final", "0.5", "--out", "g.json", "--quiet"]
+    assert run_here(argv) == 0
+    res = json.loads((here / "g.json").read_text())
+    assert res["settings"]["params"]["model"] == "furuta"
+    sur = [h["surrogate"] for h in res["history"] if h.get("surrogate") is not None]
+    assert sur and all(np.isfinite(sur))
+    assert res["history"][1]["poles"] != res["history"][0]["poles"]  # a finite, non-zero gradient moved them
