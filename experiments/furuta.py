@@ -11,7 +11,7 @@ Stages (each writes whole files under ``results/furuta/``, temporary file then r
   (``srv02-rotpen``, ``qube-servo-2``) with its own rig profile, from C2.  K is always placed on the nominal
   plant's linearisation.  The results become the ``furuta_caught``, ``furuta_caught_u_max_10``,
   ``furuta_rig_robust``, ``srv02_rotpen_rig_robust`` and ``qube_servo_2_rig_robust`` entries of
-  ``results/optimized_poles.json`` and its package copy ``ripjax/data/optimized_poles.json``.
+  ``results/optimized_poles.json`` (``python scripts/package_data.py`` copies it into the package).
 * ``table``: C1, C2 and every shipped ``optimized:`` set (the new ones included) under both models: held and
   caught of the ideal loop (no limit; 10 V) on held-out Sobol states (seed 0) of the default box, and the
   caught mean / worst plant on the default rig (held-out plants, seed 0).  ``furuta_table.md`` / ``.json``.
@@ -167,10 +167,10 @@ def _ship(found: dict, args) -> None:
                      **{k: r["measures"][k] for k in
                      ("held", "caught", "peak_u_V", "arm_travel_rad", "settling_time_s", "n_validation")})
         entries[name] = e
-    for f in (ROOT / "results" / "optimized_poles.json", ROOT / "ripjax" / "data" / "optimized_poles.json"):
-        data = json.loads(f.read_text())
-        data.update(entries)
-        _write(f, json.dumps(data))
+    f = ROOT / "results" / "optimized_poles.json"  # python scripts/package_data.py copies it into the package
+    data = json.loads(f.read_text())
+    data.update(entries)
+    _write(f, json.dumps(data))
 
 
 # ------------------------------------------------------------------------------------------------
