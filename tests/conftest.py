@@ -162,3 +162,25 @@ def pytest_sessionfinish(session):
         import signal
 
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+# ---------------------------------------------------------------- which files stay in one worker
+
+KEEP_TOGETHER = {
+    # files whose module-scoped fixtures are expensive (a server, a browser, a subprocess, a computed
+    # report or sweep): under --dist loadgroup their tests would otherwise be spread over both workers,
+    # and each worker would build the fixture again
+    "test_animate.py", "test_checkpoint.py", "test_cli.py", "test_design.py", "test_design_browser.py",
+    "test_design_server.py", "test_docs_site.py", "test_experiments.py", "test_imports.py", "test_plots.py",
+    "test_precision.py", "test_report.py", "test_robust.py", "test_sharding.py",
+}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Mark the tests of :data:`KEEP_TOGETHER` with an ``xdist_group`` of their file (before xdist reads
+    the marks); every other test is handed to whichever worker is free."""
+    for item in items:
+        name = item.path.name
+        if name in KEEP_TOGETHER and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(name.removesuffix(".py")))
