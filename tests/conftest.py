@@ -184,3 +184,77 @@ def pytest_collection_modifyitems(config, items):
         name = item.path.name
         if name in KEEP_TOGETHER and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(name.removesuffix(".py")))
+
+
+# ---------------------------------------------------------------- the quick loop: pytest -m "not slow"
+
+SLOW_FILES = {"test_animate.py", "test_checkpoint.py", "test_imports.py", "test_precision.py", "test_report.py",
+              "test_sharding.py"}
+"""Files marked slow as a whole: the browser, the design server, the docs site, two processes, the full
+reproduction (their own ``pytestmark``), and files whose module fixture costs seconds (a subprocess, a
+report, a GIF, a search run)."""
+
+SLOW_TESTS = {
+    "test_budgets.py": {"test_optimize_with_an_evaluation_budget_is_the_same_on_two_runs",
+        "test_the_gradient_cap_does_not_count_compilation_and_the_bar_names_the_kept_step"},
+    "test_cli.py": {"test_existing_results_are_kept_without_force",
+        "test_second_writer_is_refused_and_sigkill_keeps_the_old_folder",
+        "test_simulate_writes_trajectories_statuses_and_verdicts", "test_sweep_1d_writes_csv_figure_and_record",
+        "test_sweep_2d_with_a_parameter_file_and_force"},
+    "test_cli_measure.py": {"test_measure_writes_what_the_library_measures",
+        "test_optimize_with_a_pole_string_init_and_a_params_file",
+        "test_simulate_and_sweep_say_held_and_caught_separately"},
+    "test_cli_rig.py": {"test_animate_rig", "test_measure_rig_equals_rig_measures",
+        "test_optimize_rig_writes_a_result_the_other_commands_read", "test_simulate_rig_default",
+        "test_simulate_rig_file_with_its_own_ts_and_u_max_over_the_profile", "test_sweep_rig_verdicts"},
+    "test_design.py": {"test_engine_map_and_numbers_equal_the_library", "test_engine_response_and_overlay",
+        "test_the_designer_uses_the_library_verdicts"},
+    "test_docs_examples.py": {"test_the_example_prints_what_the_page_shows"},
+    "test_docstrings.py": {"test_docstring_examples_run"},
+    "test_experiments.py": {"test_axis_reach"},
+    "test_first_day.py": {"test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_caught",
+        "test_long_waits_say_what_they_do_on_stderr_only_when_asked_or_on_a_terminal"},
+    "test_furuta.py": {"test_dop853_agrees_on_verdicts_near_the_caught_boundary",
+        "test_energy_is_conserved_without_friction_and_input",
+        "test_independent_numpy_transcription_agrees_on_states_and_trajectories",
+        "test_smooth_coulomb_against_the_exact_sign", "test_the_models_differ_where_the_pendulum_leans",
+        "test_verdicts_agree_with_the_independent_implementation"},
+    "test_hardening.py": {"test_1_force_refuses_the_cwd_the_checkout_and_foreign_folders",
+        "test_2_the_rig_loop_turns_non_finite_measurements_into_blew_up",
+        "test_3_the_designer_api_takes_the_near_real_set", "test_9_a_real_optimize_process_exits_143_on_sigterm"},
+    "test_metrics.py": {"test_measures_of_c2", "test_one_verdict_everywhere",
+        "test_the_boundary_check_agrees_with_dop853_for_the_caught_criterion"},
+    "test_params.py": {"test_grad_and_vmap_over_params"},
+    "test_place.py": {"test_every_traced_calling_style_agrees_with_the_concrete_gain",
+        "test_gain_is_differentiable_in_the_poles", "test_the_pipeline_users_write_first_compiles"},
+    "test_plots.py": {"test_region_map_categories_are_the_verdicts"},
+    "test_presets.py": {"test_optimize_rig_designs_around_the_given_plant", "test_simulate_a_preset_on_its_rig",
+        "test_the_gradient_search_runs_on_the_full_model"},
+    "test_report_view.py": {"test_at_1280_px_the_figures_are_shown_at_their_drawn_size"},
+    "test_rig.py": {"test_batched_plants_equal_one_by_one", "test_numpy_transcription_agrees",
+        "test_numpy_transcription_trajectory_agrees_for_one_second", "test_rig_converges_to_the_continuous_loop",
+        "test_rig_differs_from_ideal_and_verdicts_consistent", "test_rig_measures_params_is_the_nominal_plant",
+        "test_rig_measures_small", "test_rig_trace_follows_the_equations_and_the_numpy_transcription",
+        "test_ts_equal_dt_fine_encoder_matches_ideal_closely"},
+    "test_robust.py": {"test_blended_gradient_matches_finite_differences_with_a_fine_encoder",
+        "test_hard_scores_are_rig_verdicts_per_plant", "test_searches_keep_their_best_iterate_and_history",
+        "test_sensitivity_is_one_parameter_at_a_time"},
+    "test_search.py": {"test_cli_ctrl_c_then_resume_loses_nothing",
+        "test_deterministic_and_resume_equals_uninterrupted"},
+    "test_simulate.py": {"test_fallen_runs_give_finite_mp_and_finite_gradients",
+        "test_gradients_match_central_differences", "test_memory_does_not_grow_with_the_number_of_steps",
+        "test_mp_includes_the_start_and_shapes", "test_rk4_is_fourth_order", "test_trajectories_and_mp_match_dop853",
+        "test_vmap_over_gains_equals_a_loop"},
+    "test_surrogate.py": {"test_fallen_runs_are_finite_with_finite_gradients",
+        "test_gradient_through_the_whole_chain_matches_central_differences", "test_smooth_clip"},
+}
+"""Tests marked slow by measurement: setup + call >= 2 s (all parametrizations together) in a cold-cache
+run of the whole suite on the 2-core machine (2026-12-18, ``--durations=0``).  They still run in the
+README command and CI; ``-m "not slow"`` leaves them out of the quick loop."""
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_itemcollected(item):
+    name = item.path.name
+    if name in SLOW_FILES or item.originalname in SLOW_TESTS.get(name, ()):
+        item.add_marker(pytest.mark.slow)

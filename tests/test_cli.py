@@ -393,7 +393,8 @@ def test_optimize_is_a_normal_subcommand(here, monkeypatch, capsys):
     out = capsys.readouterr()
     assert "poles: -4.75, -5.1, -2±3j" in out.out and "+0.000j" not in out.out
     assert "chosen: step 4 of 5, by training caught 0.625 (start 0.500)" in out.out
-    assert "surrogate = the smooth training objective" in out.err and "validation caught = the current step's hard fraction" in out.err
+    assert "surrogate = the smooth training objective" in out.err
+    assert "validation caught = the current step's hard fraction" in out.err
     assert sorted(p.name for p in (here / "runs").iterdir()) == ["r.json"]  # no lock left
     # the same --out again: refused before the search
     seen.clear()

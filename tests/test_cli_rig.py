@@ -124,7 +124,8 @@ def test_animate_rig(here, gains):
 
 def test_optimize_rig_writes_a_result_the_other_commands_read(here, capsys):
     # the shapes of test_measure_rig_equals_rig_measures (16 states x 2 plants, 2 s), so the kernels are shared
-    argv = ["optimize", "--rig", "default", "--method", "cmaes", "--evaluations", "9", "--plants", "2", "--n-train", "16",
+    argv = ["optimize", "--rig", "default", "--method", "cmaes", "--evaluations", "9", "--plants", "2",
+            "--n-train", "16",
             "--n-validation", "16", "--validation-plants", "2", "--t-final", "2", "--out", "o.json"]
     assert run_here(argv) == 0
     res = json.loads((here / "o.json").read_text())

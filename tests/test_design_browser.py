@@ -164,7 +164,8 @@ def test_drag_moves_the_pair_and_the_views_follow(page, shots):
     assert ref["caught"] != reference(ripjax.C2, n=GRID, n_sobol=SOBOL)["caught"]
     # a real pole stays on the real axis however it is dragged
     _drag(page, "splane", (-4.1, 0.0), (-3.0, 2.0))
-    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.includes('-3,') || Bokeh.documents[0].get_model_by_name('pole_input').value.endsWith('-3')",
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.includes('-3,') || "
+                           "Bokeh.documents[0].get_model_by_name('pole_input').value.endsWith('-3')",
                            timeout=30_000)
     _wait_ready(page)
     p = _poles(page)
