@@ -143,3 +143,23 @@ def test_worker_keeps_only_the_latest_job_per_key():
         time.sleep(0.01)
     w.stop()
     assert sorted(map(str, done)) == ["4", "ZeroDivisionError"]  # the stale jobs were dropped; errors come back
+
+
+def test_after_a_fall_the_designer_reports_when_and_the_numbers_up_to_it(engine):
+    """C1 lets the pendulum fall from 0.7 rad: the response says "fell at t = ..." (the library's event
+    time) instead of a post-fall MP, and peak |u| is taken up to the fall, not over the spin after it."""
+    from ripjax.design.panels import html_numbers
+
+    x0 = [0.0, 0.7, 0.0, 0.0]
+    resp = engine.response(ripjax.C1, x0)
+    v = ripjax.metrics.verdicts(engine.gain(ripjax.C1), [x0])
+    tr = ripjax.simulate(engine.gain(ripjax.C1), x0)
+    t, u = np.asarray(tr.t), np.asarray(tr.u)
+    assert not resp.held and resp.fell_at == pytest.approx(float(v.event_time[0]))
+    assert resp.peak_u == pytest.approx(float(np.abs(u[t <= resp.fell_at]).max()))
+    assert resp.peak_u < float(np.abs(u).max())  # the spin after the fall asks for more
+    page = html_numbers(engine.evaluate(ripjax.C1, "x2x4", 9), resp, engine.settings)
+    assert f"fell at t = {resp.fell_at:.2f} s" in page and "MP =" not in page and "up to the fall" in page
+    held = engine.response(ripjax.C1, [0.0, 0.3, 0.0, 0.0])
+    assert held.fell_at is None and "MP = 0.300 rad" in html_numbers(engine.evaluate(ripjax.C1, "x2x4", 9), held,
+                                                                     engine.settings)

@@ -149,7 +149,8 @@ class ResponseHandler(_Base):
                 raise InputError(f"x0 needs 4 comma-separated finite numbers, got {text!r}")
             r = await self.on_worker(lambda: self.engine.response(poles, x0))
             self.reply({"K": [float(k) for k in r.K], "x0": x0, "held": r.held, "caught": r.caught, "mp": r.mp,
-                        "peak_abs_u": r.peak_u, "settling_time": _finite(r.settling), "seconds": r.seconds})
+                        "peak_abs_u": r.peak_u, "settling_time": _finite(r.settling), "seconds": r.seconds,
+                        "fell_at_s": r.fell_at})
 
         await self.guarded(work)
 

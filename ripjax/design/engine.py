@@ -181,9 +181,10 @@ class Response:
     mp: float
     held: bool
     caught: bool
-    peak_u: float
+    peak_u: float  # V, up to the fall for a run that fell
     settling: float  # s; inf: not settled by t_f
     seconds: float
+    fell_at: float | None = None  # s: when |x2| first reached pi (or the run blew up); None if held
 
 
 class Engine:
@@ -278,8 +279,12 @@ class Engine:
         v = cp.verdicts(K, x0[None], params=s.params, u_max=s.u_max, t_final=s.t_final, dt=s.dt)
         held, caught, mp = bool(v.held[0]), bool(v.caught[0]), float(v.mp[0])
         settle = cp.settling_time(t, x) if held else None
-        return Response(p, K, x0, t, x, u, mp, held, caught, float(np.max(np.abs(u))),
-                        math.inf if settle is None else settle, time.perf_counter() - t0)
+        ev = float(np.asarray(v.event_time)[0])
+        fell_at = None if held or not math.isfinite(ev) else ev
+        # after a fall the pendulum spins and the numbers stop meaning anything: peak |u| up to the fall
+        until = np.asarray(t) <= (fell_at if fell_at is not None else math.inf)
+        return Response(p, K, x0, t, x, u, mp, held, caught, float(np.max(np.abs(np.asarray(u)[until]))),
+                        math.inf if settle is None else settle, time.perf_counter() - t0, fell_at)
 
     def overlay(self, name: str, plane: str, n: int):
         """The held boundary (MP = pi) of the paper's ``C1`` or ``C2`` on this plane and grid: a list of

@@ -159,8 +159,11 @@ def html_numbers(r, resp, settings) -> str:
                                             f"{resp.settling:.2f} s")
         start = ", ".join(f"{v:.2f}" for v in resp.x0)
         rows += [
-            ("from the start", f"[{start}]: <b data-verdict='{verdict}'>{verdict}</b>, MP = {resp.mp:.3f} rad"),
+            ("from the start", f"[{start}]: <b data-verdict='{verdict}'>{verdict}</b>, "
+                               + (f"MP = {resp.mp:.3f} rad" if resp.fell_at is None
+                                  else f"fell at t = {resp.fell_at:.2f} s")),
             ("peak |u|", f"<span data-peak-u='{resp.peak_u!r}'>{resp.peak_u:.2f} V</span>"
+                         + (" up to the fall" if resp.fell_at is not None else "")
                          + (f" (limit {settings.u_max:g} V)" if settings.u_max is not None else "")),
             ("2 % settling time", f"<span data-settling='{resp.settling!r}'>{settle}</span>"),
         ]
