@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
 
 import jax
 
@@ -22,22 +21,10 @@ from ripjax.sharding import use_all_cpu_cores
 use_all_cpu_cores()
 
 import numpy as np  # noqa: E402
+from harness import best_interleaved  # noqa: E402
 
 import ripjax  # noqa: E402
 from ripjax.metrics import verdicts  # noqa: E402
-
-
-def _best_interleaved(fns, repeats):
-    """Best time of each function, the calls alternating (so both see the same load on a shared machine)."""
-    for fn in fns:
-        fn()  # compile and warm
-    times = [[] for _ in fns]
-    for _ in range(repeats):
-        for i, fn in enumerate(fns):
-            t = time.perf_counter()
-            fn()
-            times[i].append(time.perf_counter() - t)
-    return [min(t) for t in times]
 
 
 def main(argv=None):
@@ -57,7 +44,7 @@ def main(argv=None):
     plants = {"paper": ripjax.PAPER_PARAMS, "furuta": full,
               "furuta_friction": full.replace(tau_c_arm=0.01, tau_c_pend=0.001, u_deadband=0.1)}
     fns = [lambda p=p: verdicts(K, X, params=p, u_max=10.0) for p in plants.values()]
-    t_paper, t_full, t_fric = _best_interleaved(fns, args.repeats)
+    t_paper, t_full, t_fric = best_interleaved(fns, args.repeats)
     out = {"n": args.n, "repeats": args.repeats, "precision": "float64" if args.float64 else "float32",
            "paper_s": t_paper, "furuta_s": t_full, "paper_loops_per_s": args.n / t_paper,
            "furuta_loops_per_s": args.n / t_full, "furuta_over_paper_time": t_full / t_paper,

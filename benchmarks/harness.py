@@ -124,6 +124,20 @@ def seconds(fn, *args, **kwargs):
     return out, time.perf_counter() - t0
 
 
+def best_interleaved(fns, repeats: int) -> list:
+    """Best wall time of each function, the calls alternating (so all of them see the same load on a shared
+    machine); each is called once first to compile and warm."""
+    for fn in fns:
+        fn()
+    times = [[] for _ in fns]
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            t = time.perf_counter()
+            fn()
+            times[i].append(time.perf_counter() - t)
+    return [min(t) for t in times]
+
+
 def compile_timed(jitted, *args, **kwargs):
     """Ahead-of-time ``lower(...).compile()``: ``(compiled, seconds)``.  A later call with arguments of the
     same shapes hits that cache, so the timed calls that follow measure run time only."""

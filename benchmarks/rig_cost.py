@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
 
 import jax
 
@@ -21,22 +20,10 @@ from ripjax.sharding import use_all_cpu_cores
 use_all_cpu_cores()
 
 import numpy as np  # noqa: E402
+from harness import best_interleaved  # noqa: E402
 
 from ripjax.metrics import verdicts  # noqa: E402
 from ripjax.rig import DEFAULT_RIG, rig_verdicts  # noqa: E402
-
-
-def _best_interleaved(fns, repeats):
-    """Best time of each function, the calls alternating (so both see the same load on a shared machine)."""
-    for fn in fns:
-        fn()  # compile and warm
-    times = [[] for _ in fns]
-    for _ in range(repeats):
-        for i, fn in enumerate(fns):
-            t = time.perf_counter()
-            fn()
-            times[i].append(time.perf_counter() - t)
-    return [min(t) for t in times]
 
 
 def main(argv=None):
@@ -49,7 +36,7 @@ def main(argv=None):
     K = np.asarray(ripjax.place(A, B, ripjax.C2))
     rng = np.random.default_rng(0)
     X = rng.uniform([-np.pi, -np.pi / 2, -5, -10], [np.pi, np.pi / 2, 5, 10], size=(a.n, 4)).astype(np.float32)
-    ideal, rig = _best_interleaved([lambda: verdicts(K, X, u_max=DEFAULT_RIG.u_max),
+    ideal, rig = best_interleaved([lambda: verdicts(K, X, u_max=DEFAULT_RIG.u_max),
                                     lambda: rig_verdicts(K, X, rig=DEFAULT_RIG)], a.repeats)
     res = {
         "N": a.n, "t_final": 5.0, "dt": 1e-3, "Ts": DEFAULT_RIG.Ts, "dtype": str(np.asarray(jax.numpy.ones(1)).dtype),

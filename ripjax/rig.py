@@ -147,6 +147,17 @@ def _number(name, v) -> float:
     return v
 
 
+
+def _check_ranged(out: dict, key: str, what: str, unit: str) -> None:
+    """``out[key]`` as a positive finite number inside ``RIG_LIMITS[key]``, or one line naming both."""
+    v = _number(key, out[key])
+    lo, hi = RIG_LIMITS[key]
+    if not (math.isfinite(v) and v > 0):
+        raise InputError(f"rig {key} must be a positive finite {what} in {unit}, got {_show(out[key])}")
+    if not lo <= v <= hi:
+        raise InputError(f"rig {key} must be a {what} in [{lo:g}, {hi:g}] {unit}, got {_show(out[key])}")
+    out[key] = v
+
 def check_rig(values: dict) -> dict:
     """The one rig-profile validator (:class:`RigProfile`, :func:`load_rig` and so the CLI's ``--rig`` all pass
     through it; the designer has no rig): ``values`` (any of the keys of :class:`RigProfile`) checked against
@@ -157,13 +168,7 @@ def check_rig(values: dict) -> dict:
         raise InputError(f"unknown rig key(s) {_show_keys(unknown)}; expected some of {', '.join(_KEYS)}")
     lim = RIG_LIMITS
     if "Ts" in out:
-        Ts = _number("Ts", out["Ts"])
-        lo, hi = lim["Ts"]
-        if not (math.isfinite(Ts) and Ts > 0):
-            raise InputError(f"rig Ts must be a positive finite sample period in s, got {_show(out['Ts'])}")
-        if not lo <= Ts <= hi:
-            raise InputError(f"rig Ts must be a sample period in [{lo:g}, {hi:g}] s, got {_show(out['Ts'])}")
-        out["Ts"] = Ts
+        _check_ranged(out, "Ts", "sample period", "s")
     if "counts_per_rev" in out:
         c = out["counts_per_rev"]
         lo, hi = lim["counts_per_rev"]
@@ -183,13 +188,7 @@ def check_rig(values: dict) -> dict:
                              f"{_show(out['counts_per_rev'])}")
         out["counts_per_rev"] = c
     if "omega_c" in out:
-        w = _number("omega_c", out["omega_c"])
-        lo, hi = lim["omega_c"]
-        if not (math.isfinite(w) and w > 0):
-            raise InputError(f"rig omega_c must be a positive finite cut-off in rad/s, got {_show(out['omega_c'])}")
-        if not lo <= w <= hi:
-            raise InputError(f"rig omega_c must be a cut-off in [{lo:g}, {hi:g}] rad/s, got {_show(out['omega_c'])}")
-        out["omega_c"] = w
+        _check_ranged(out, "omega_c", "cut-off", "rad/s")
     if "u_max" in out:
         u = _number("u_max", out["u_max"])
         lo, hi = lim["u_max"]

@@ -99,6 +99,11 @@ def test_measures_of_c2(gains):
     v = verdicts(gains["C2"], sobol_states(256, DEFAULT_REGION, seed=0))  # the validation states, one by one
     assert (m["held"], m["caught"]) == (float(v.held.mean()), float(v.caught.mean()))
     assert abs(m["caught"] - 0.501) < 0.08  # C2 catches 0.501 of 2^14 states of the box (README)
+    # C2 holds what it catches, so held and caught are also told apart on C1, which holds more than it catches
+    m1 = measures(gains["C1"], n_validation=256, reach_resolution=0.05)
+    v1 = verdicts(gains["C1"], sobol_states(256, DEFAULT_REGION, seed=0))
+    assert (m1["held"], m1["caught"]) == (float(v1.held.mean()), float(v1.caught.mean()))
+    assert m1["held"] > m1["caught"]
     assert m["reach_x2_caught"] <= m["reach_x2_held"] <= m["reach_limit_x2"]
     assert m["reach_x1_held"] == pytest.approx(m["reach_limit_x1"])  # C2 holds every arm start up to pi
     assert format_reach(m["reach_x1_held"], m["reach_limit_x1"]).endswith("(the searched limit)")

@@ -321,10 +321,13 @@ def test_rig_measures_small(gains):
     K = gains["C2"]
     X = np.array([[0.0, 0.05, 0.0, 0.0], [0.02, -0.03, 0.1, 0.0], [0.0, 0.3, 0.0, 0.0], [0.3, -0.6, 0.0, 1.0],
                   [0.0, 1.2, 0.0, 0.0], [0.05, 0.0, 0.0, 0.2], [1.0, 0.0, 0.0, 0.0], [0.0, 0.1, 0.0, -0.5]])
-    m = rigmod.rig_measures(K, M=2, x0=X, t_final=2.0)
-    plants = sample_plants(2, DEFAULT_RIG.tolerance, seed=0)
+    from ripjax.search.problem import DEFAULT_REGION, sobol_states
+
+    X = np.concatenate([X, sobol_states(16, DEFAULT_REGION, seed=0)])  # the plants differ on these
+    m = rigmod.rig_measures(K, M=3, x0=X, t_final=2.0)
+    plants = sample_plants(3, DEFAULT_RIG.tolerance, seed=0)
     per = []
-    for i in range(2):
+    for i in range(3):
         p = ripjax.Params(**{k: float(np.asarray(getattr(plants, k))[i]) for k in ripjax.PAPER_PARAMS.to_dict()})
         per.append(float(rig_verdicts(K, X, params=p, t_final=2.0).caught.mean()))
     assert m["caught_per_plant"] == pytest.approx(per, abs=1e-12)
@@ -334,4 +337,5 @@ def test_rig_measures_small(gains):
     ideal = ripjax.metrics.verdicts(K, X, t_final=2.0, u_max=10.0)
     assert (m["caught_ideal"], m["held_ideal"]) == pytest.approx((ideal.caught.mean(), ideal.held.mean()), abs=1e-12)
     assert 0 < m["caught_nominal_rig"] < 1 and 0 < m["caught_ideal"] < 1  # both kinds of start are in X
-    assert m["n_states"] == 8 and m["M"] == 2
+    assert min(per) < max(per)  # so mean, worst and quantile are three different numbers to check
+    assert m["n_states"] == 24 and m["M"] == 3
