@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from ripjax.poles import packaged_optimized_path
-from ripjax.viz.report import _recorded_table, plot_mp_panels
+from ripjax.viz.report import plot_mp_panels, recorded_table
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_optimisers_record_is_a_table_with_one_row_per_set():
     entries = json.loads(Path(packaged_optimized_path()).read_text())
-    table = _recorded_table(entries)
+    table = recorded_table(entries)
     assert table.startswith("<table class='recorded'>") and " = " not in table  # no key = value dump
     assert table.count("<tr>") == 1 + len(entries)
     for header in ("objective", "method", "held", "caught", "budget", "command"):

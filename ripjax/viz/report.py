@@ -33,8 +33,8 @@ import numpy as np
 from ..params import PARAM_UNITS, Params
 from ..poles import packaged_optimized_path
 
-__all__ = ["build_report", "check_reproduction_dir", "controller_measures", "region_categories",
-           "packaged_optimized_path", "REPRODUCTION_FILES", "LIMITS", "SWEEP_ANGLES", "REGION_PLANE"]
+__all__ = ["build_report", "check_reproduction_dir", "controller_measures", "region_categories", "recorded_table",
+           "plot_mp_panels", "packaged_optimized_path", "REPRODUCTION_FILES", "LIMITS", "SWEEP_ANGLES", "REGION_PLANE"]
 
 REPRODUCTION_FILES = ("summary.json", "paper_vs_ripjax.md", "linearization_check.csv")
 """The files a reproduction folder must hold for the report."""
@@ -288,7 +288,7 @@ def _recorded_cell(entry: dict, keys) -> str:
     return "—" if all(v is None for v in vals) else " / ".join(v or "—" for v in vals)
 
 
-def _recorded_table(entries: dict) -> _Html:
+def recorded_table(entries: dict) -> _Html:
     """What the optimiser wrote beside each set, one row per set (the numbers it measured then, on its
     own sample; the tables above re-measure every set the same way)."""
     rows = []
@@ -471,7 +471,7 @@ def _optimized_section(opt_path, explicit: bool, params: Params, *, resolution: 
     sets.update(entries)
     measures = controller_measures({n: e["poles"] for n, e in sets.items()}, params, resolution=resolution,
                                    n_box=n_box, region_points=region_points, t_final=t_final, dt=dt, step=step)
-    recorded = _recorded_table(entries) if entries else ""
+    recorded = recorded_table(entries) if entries else ""
     step("region maps and MP figures")
     region_figs, sweep_figs = _optimized_figures(sets, measures, LIMITS)
     box = ", ".join(f"{a} ∈ [{lo:.3g}, {hi:.3g}]" for a, lo, hi in
