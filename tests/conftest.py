@@ -229,7 +229,7 @@ SLOW_TESTS = {
         "test_gain_is_differentiable_in_the_poles", "test_the_pipeline_users_write_first_compiles"},
     "test_plots.py": {"test_region_map_categories_are_the_verdicts"},
     "test_presets.py": {"test_optimize_rig_designs_around_the_given_plant", "test_simulate_a_preset_on_its_rig",
-        "test_the_gradient_search_runs_on_the_full_model"},
+        "test_the_gradient_search_runs_on_the_full_model", "test_the_designer_runs_on_a_preset"},
     "test_report_view.py": {"test_at_1280_px_the_figures_are_shown_at_their_drawn_size"},
     "test_rig.py": {"test_batched_plants_equal_one_by_one", "test_numpy_transcription_agrees",
         "test_numpy_transcription_trajectory_agrees_for_one_second", "test_rig_converges_to_the_continuous_loop",

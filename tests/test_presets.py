@@ -159,3 +159,19 @@ def test_the_gradient_search_runs_on_the_full_model(here, tmp_path):
     sur = [h["surrogate"] for h in res["history"] if h.get("surrogate") is not None]
     assert sur and all(np.isfinite(sur))
     assert res["history"][1]["poles"] != res["history"][0]["poles"]  # a finite, non-zero gradient moved them
+
+
+def test_the_designer_runs_on_a_preset():
+    """The designer's engine on the QUBE-Servo 2 preset (the full model): its response and verdicts are the
+    library's on that plant, with K placed on that plant's linearisation."""
+    from ripjax.design.engine import DesignSettings, Engine
+
+    plant = ripjax.load_params("qube-servo-2")
+    engine = Engine(DesignSettings(n_sobol=16, params=plant))
+    A, B, _, _ = ripjax.linearize(plant)
+    np.testing.assert_allclose(engine.gain(ripjax.C2), ripjax.place(A, B, ripjax.C2), rtol=1e-9)
+    X = [[0.0, 0.2, 0.0, 0.0], [0.0, 1.2, 0.0, 0.0]]
+    v = ripjax.metrics.verdicts(engine.gain(ripjax.C2), X, params=plant)
+    got = [engine.response(ripjax.C2, x) for x in X]
+    assert [r.held for r in got] == v.held.tolist() == [True, False]
+    assert [r.caught for r in got] == v.caught.tolist()
