@@ -367,7 +367,7 @@ def stage_response(args) -> dict:
                                             (uu[i], "u [V]"))):
                 axes[row, col].plot(tr.t, y, lw=1, label=str(s0) if row == 0 else None)
                 axes[row, col].set_ylabel(lab)
-        axes[0, col].set_title(f"optimized:{name}, full model" + (" (10 V)" if u else " (no limit)"))
+        axes[0, col].set_title(f"optimized:{name}, full model" + (" (10 V)" if u else " (no limit)"), fontsize=10)
         axes[0, col].legend(fontsize=7)
         axes[2, col].set_xlabel("t [s]")
     fig.tight_layout()
