@@ -47,6 +47,7 @@ __all__ = [
     "FELL",
     "BLEW_UP",
     "AXES",
+    "axis_grid",
     "SettleTolerance",
     "DEFAULT_SETTLE",
     "Verdicts",
@@ -277,6 +278,13 @@ def reach_from_mask(ok_pos, ok_neg, d) -> float:
     return float(d[first_bad - 1]) if first_bad > 0 else 0.0
 
 
+def axis_grid(axis: str, d_max: float, resolution: float):
+    """The grid of an axis sweep: ``d`` of spacing at most ``resolution`` over ``[0, d_max]``, and the starts
+    ``+d e_axis`` then ``-d e_axis`` (shape (2 len(d), 4)), as :func:`axis_reach` and the measures use it."""
+    d = np.linspace(0.0, d_max, int(np.ceil(d_max / resolution)) + 1)
+    return d, np.concatenate([axis_states(axis, d), axis_states(axis, -d)])
+
+
 def axis_reach(K, axis: str = "x2", *, params: Params = PAPER_PARAMS, d_max: float = np.pi,
                resolution: float = 1e-3, t_final: float = 5.0, dt: float = 1e-3, u_max=None,
                criterion: str = "held", settle: SettleTolerance = DEFAULT_SETTLE, arm_limit=None) -> float:
@@ -290,9 +298,8 @@ def axis_reach(K, axis: str = "x2", *, params: Params = PAPER_PARAMS, d_max: flo
         raise InputError(f"criterion must be 'held' or 'caught', got {criterion!r}")
     resolution = _checks.positive_float("resolution", resolution)
     d_max = _checks.positive_float("d_max", d_max)
-    n = int(np.ceil(d_max / resolution))
-    d = np.linspace(0.0, d_max, n + 1)  # spacing <= resolution
-    x0 = np.concatenate([axis_states(axis, d), axis_states(axis, -d)])
+    d, x0 = axis_grid(axis, d_max, resolution)
+    n = d.size - 1
     if criterion == "held":
         mp = np.asarray(max_pendulum_angle_table(jnp.asarray(K)[None], x0, params=params, t_final=t_final, dt=dt,
                                                  u_max=u_max)[0])

@@ -30,7 +30,7 @@ import numpy as np
 from .._version import version
 from ..closed_loop import Trajectory, simulate
 from ..linearize import controllability_rank, linearize, open_loop_poles
-from ..metrics import FAIL_ANGLE, axis_states, reach_from_mask, settling_time, verdicts
+from ..metrics import FAIL_ANGLE, axis_grid, axis_states, reach_from_mask, settling_time, verdicts
 from ..params import PAPER_PARAMS, Params
 from . import printed as paper
 from .experiments import ExperimentResult, paper_gains, run_experiment
@@ -255,25 +255,19 @@ def compute_reproduction(*, params: Params = PAPER_PARAMS, dt: float = 1e-3, t_f
     return rep
 
 
-def _axis_grid(d_max: float, resolution: float) -> np.ndarray:
-    """The grid of :func:`ripjax.metrics.axis_reach`: spacing at most ``resolution`` over ``[0, d_max]``."""
-    return np.linspace(0.0, d_max, int(np.ceil(d_max / resolution)) + 1)
-
-
 def _reaches(K, params: Params, t_final: float, dt: float) -> dict:
     """The five axis reaches of one controller (``x2`` to 1.5 rad at 1 mrad, ``x1`` to pi at 10 mrad; held
     and caught; held at 10 V) on the grids of :func:`~ripjax.metrics.axis_reach`, from two batched
     verdicts calls instead of five: held and caught of both axes come from one run of every start."""
-    d2, d1 = _axis_grid(1.5, 1e-3), _axis_grid(math.pi, 1e-2)
-    blocks = [axis_states("x2", d2), axis_states("x2", -d2), axis_states("x1", d1), axis_states("x1", -d1)]
-    cuts = np.cumsum([0] + [len(b) for b in blocks])
-    v = verdicts(K, np.concatenate(blocks), params=params, t_final=t_final, dt=dt)
+    (d2, x2), (d1, x1) = axis_grid("x2", 1.5, 1e-3), axis_grid("x1", math.pi, 1e-2)
+    cuts = np.cumsum([0, len(d2), len(d2), len(d1), len(d1)])
+    v = verdicts(K, np.concatenate([x2, x1]), params=params, t_final=t_final, dt=dt)
     held, caught = np.asarray(v.held), np.asarray(v.caught)
 
     def reach(ok, first, d):
         return reach_from_mask(ok[cuts[first]:cuts[first + 1]], ok[cuts[first + 1]:cuts[first + 2]], d)
 
-    v10 = verdicts(K, np.concatenate(blocks[:2]), params=params, t_final=t_final, dt=dt, u_max=10.0)
+    v10 = verdicts(K, x2, params=params, t_final=t_final, dt=dt, u_max=10.0)
     return {"x2": reach(held, 0, d2), "x2_u_max_10": reach(np.asarray(v10.held), 0, d2), "x1": reach(held, 2, d1),
             "x2_caught": reach(caught, 0, d2), "x1_caught": reach(caught, 2, d1)}
 

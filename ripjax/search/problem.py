@@ -19,7 +19,7 @@ from scipy.stats import qmc
 
 from .._checks import positive_float
 from ..errors import InputError
-from ..metrics import DEFAULT_SETTLE, SettleTolerance, axis_states, reach_from_mask, verdicts
+from ..metrics import DEFAULT_SETTLE, SettleTolerance, axis_grid, reach_from_mask, verdicts
 from ..params import PAPER_PARAMS, Params
 
 __all__ = ["RegionBox", "DEFAULT_REGION", "sobol_states", "measures", "axis_reaches", "format_reach"]
@@ -66,12 +66,6 @@ def _percentiles(values) -> dict | None:
     return {"p50": float(p50), "p90": float(p90), "max": float(v.max())}
 
 
-def _axis_grid(axis: str, d_max: float, resolution: float):
-    n = int(np.ceil(d_max / resolution))
-    d = np.linspace(0.0, d_max, n + 1)  # spacing <= resolution
-    return d, np.concatenate([axis_states(axis, d), axis_states(axis, -d)])
-
-
 def _reaches(d, held, caught) -> dict:
     n = d.size
     return {name: reach_from_mask(ok[:n], ok[n:], d) for name, ok in (("held", held), ("caught", caught))}
@@ -84,7 +78,7 @@ def axis_reaches(K, axis: str, d_max: float, *, resolution: float = 1e-3, **kw) 
     of spacing ``resolution``; ``d == d_max`` means *at least* ``d_max`` (the searched limit).
     ``kw`` goes to :func:`ripjax.metrics.verdicts`.
     """
-    d, x0 = _axis_grid(axis, d_max, resolution)
+    d, x0 = axis_grid(axis, d_max, resolution)
     v = verdicts(K, x0, **kw)
     return _reaches(d, v.held, v.caught)
 
@@ -115,8 +109,8 @@ def measures(
     """
     X = sobol_states(n_validation, region, seed=0) if states is None else np.asarray(states)
     reach_resolution = positive_float("reach_resolution", reach_resolution)
-    d2, x2 = _axis_grid("x2", float(region.upper[1]), reach_resolution)
-    d1, x1 = _axis_grid("x1", float(region.upper[0]), reach_resolution)
+    d2, x2 = axis_grid("x2", float(region.upper[1]), reach_resolution)
+    d1, x1 = axis_grid("x1", float(region.upper[0]), reach_resolution)
     # one batch, one compiled kernel: the validation states and both axis sweeps together
     allv = verdicts(K, np.concatenate([X, x2, x1]), params=params, t_final=t_final, dt=dt, u_max=u_max,
                     settle=settle, arm_limit=arm_limit)
