@@ -134,7 +134,8 @@ def run(args) -> int:
         record(out, args, params, settings, files=list(texts), results={"controller": spec_to_dict(spec)})
     if not args.quiet:
         limit = "no voltage limit" if spec.u_max is None else f"|u| <= {spec.u_max:g} V"
+        gain = ", ".join(f"{k:.5g}" for k in spec.K)
         print(f"{spec.pole_label} on {rig_name} (Ts = {spec.Ts:g} s, {spec.counts_per_rev} counts/rev, {limit}): "
-              f"K = [{', '.join(f'{k:.5g}' for k in spec.K)}], sampled loop's spectral radius {spec.sampled_radius:.5f}")
+              f"K = [{gain}], sampled loop's spectral radius {spec.sampled_radius:.5f}")
         print(f"wrote {', '.join([*texts, 'run.json', 'params.toml'])} to {args.out}")
     return 0

@@ -62,8 +62,9 @@ double {name}_step_counts({name}_state *s, int64_t counts1, int64_t counts2);
 #endif /* {up}_H */
 """
     r = spec.x_ref
-    law = (f"-(K[0] * (theta1 - X_REF[0]) + K[1] * (theta2 - X_REF[1]) + K[2] * (v1 - X_REF[2]) "
-           f"+ K[3] * (v2 - X_REF[3]))")
+    z1, z2 = (int(v) for v in spec.counts_at_zero)
+    law = ("-(K[0] * (theta1 - X_REF[0]) + K[1] * (theta2 - X_REF[1]) + K[2] * (v1 - X_REF[2]) "
+           "+ K[3] * (v2 - X_REF[3]))")
     clip_code = ("    if (u > U_MAX) {\n        u = U_MAX;\n    } else if (u < -U_MAX) {\n        u = -U_MAX;\n    }\n"
                  if clip else "    /* no voltage limit: not clipped */\n")
     umax_const = f"static const double U_MAX = {up}_U_MAX;\n" if clip else ""
@@ -75,7 +76,7 @@ static const double X_REF[4] = {{{", ".join(_d(v) for v in r)}}};
 static const double TS = {up}_TS;
 static const double A = {_d(spec.a)}; /* omega_c Ts / (1 + omega_c Ts), omega_c = {_d(spec.omega_c)} rad/s */
 static const double Q = {_d(spec.q)}; /* 2 pi / counts_per_rev [rad/count] */
-static const int64_t Z[2] = {{{int(spec.counts_at_zero[0])}, {int(spec.counts_at_zero[1])}}}; /* counts at x1 = 0, x2 = 0 */
+static const int64_t Z[2] = {{{z1}, {z2}}}; /* the counts at x1 = 0 and x2 = 0 */
 {umax_const}
 void {name}_init({name}_state *s)
 {{

@@ -21,8 +21,11 @@ def _comment(spec: ControllerSpec, name: str) -> str:
 def matlab_files(spec: ControllerSpec, name: str) -> dict:
     """``{"NAME.m": text, "NAME_counts.m": text}``: the controller ``spec`` as MATLAB functions."""
     r = lambda v: repr(float(v))  # noqa: E731
-    clip = (f"if u > {r(spec.u_max)}\n    u = {r(spec.u_max)};\nelseif u < -{r(spec.u_max)}\n    u = -{r(spec.u_max)};\nend\n"
-            if spec.u_max is not None else "% no voltage limit: not clipped\n")
+    if spec.u_max is not None:
+        m = r(spec.u_max)
+        clip = f"if u > {m}\n    u = {m};\nelseif u < -{m}\n    u = -{m};\nend\n"
+    else:
+        clip = "% no voltage limit: not clipped\n"
     K = "; ".join(r(k) for k in spec.K)
     xr = "; ".join(r(v) for v in spec.x_ref)
     angles = f"""function [u, state] = {name}(theta1, theta2, state)
