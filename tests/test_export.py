@@ -331,12 +331,14 @@ def test_the_command_writes_every_format_and_the_record(tmp_path, spec):
     (["--format", "c", "--poles", "-5000,-5100,-5200,-5300"], "cannot place the poles"),
     (["--format", "c", "--name", "3d"], "--name must be a letter"),
     (["--format", "c", "--counts-at-zero", "1.5,0"], "--counts-at-zero needs two whole numbers"),
+    ([], "--format is required: c, python, matlab, json"),
+    (["--format", "c", "--poles"], "--poles is required"),
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, argv, message):
     out = tmp_path / "ctrl"
     args = ["export", "--poles", "C2", *argv, "--out", out]
-    if "--poles" in argv:
-        args = ["export", *argv, "--out", out]
+    if "--poles" in argv:  # its own poles, or (alone at the end) none
+        args = ["export", *(argv[:-1] if argv[-1] == "--poles" else argv), "--out", out]
     r = run_captured(args)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert r.stderr.startswith("ripjax export: error: ") and message in r.stderr, r.stderr

@@ -73,16 +73,16 @@ def parse_name(text: str) -> str:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--poles", required=True, metavar="POLES",
+    p.add_argument("--poles", metavar="POLES",
                    help="the pole set: C1, C2, optimized:NAME, lqr:Q=...,R=... or four poles such as "
-                        "'-5,-4.1,-5+3j,-5-3j', placed on the --params plant's linearisation")
+                        "'-5,-4.1,-5+3j,-5-3j', placed on the --params plant's linearisation (required)")
     add_params(p)
     p.add_argument("--rig", metavar="FILE|PRESET|default", default="default",
                    help="the rig profile the controller samples on (Ts, counts_per_rev, omega_c, u_max, delay): a "
                         "TOML file, srv02-rotpen, qube-servo-2 or 'default' (1 ms, 2048 counts/rev, 50 rad/s, 10 V; "
                         "the default)")
-    p.add_argument("--format", required=True, action="append", type=parse_formats, metavar="FMT",
-                   help="c, python, matlab or json; repeat (or comma-separate) for several")
+    p.add_argument("--format", action="append", type=parse_formats, metavar="FMT",
+                   help="c, python, matlab or json; repeat (or comma-separate) for several (required)")
     p.add_argument("--name", type=parse_name, default="ripjax_controller", metavar="NAME",
                    help="base name of the files and prefix of the C functions (default: ripjax_controller)")
     p.add_argument("--x-ref", type=parse_x_ref, default=None, metavar="X1,X2,X3,X4",
@@ -114,6 +114,10 @@ def _rig(args):
 
 
 def run(args) -> int:
+    if args.poles is None:
+        raise CLIError("--poles is required: the pole set to export, e.g. --poles C2")
+    if not args.format:
+        raise CLIError(f"--format is required: {', '.join(FORMAT_NAMES)} (repeat or comma-separate for several)")
     formats = list(dict.fromkeys(f for group in args.format for f in group))  # in order, once each
     params = load_params(args)
     rig = _rig(args)
