@@ -22,13 +22,13 @@ import sys
 import threading
 
 from ..errors import InputError
-from . import animate, export, measure, optimize, report, reproduce, simulate, sweep
+from . import animate, excite, export, identify, measure, optimize, report, reproduce, simulate, sweep
 from .options import CLIError, CLIInterrupt, Parser, first_line, normalise_argv
 from .output import describe_os_error
 
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
 
-COMMANDS = (reproduce, sweep, simulate, measure, optimize, animate, report, export)
+COMMANDS = (reproduce, sweep, simulate, measure, optimize, animate, report, export, excite, identify)
 """The subcommand modules, in the order of ``ripjax --help``."""
 
 DESIGN_HINT = 'the pole designer needs its optional dependency Bokeh: pip install "ripjax[design]"'

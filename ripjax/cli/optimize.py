@@ -161,6 +161,9 @@ def add_arguments(p) -> None:
                    help="checkpoint every N steps (default 1)")
     add_rig(p, "runs the robust search (ripjax.search.robust) on it")
     add_plants(p, 48, 100, what=" to train on")
+    p.add_argument("--tolerance", metavar="FILE", default=None, action=Given,
+                   help="with --rig: the plant tolerances of this file's [tolerance] table instead of the profile's "
+                        "(e.g. the tolerance.toml of ripjax identify, from its standard errors)")
     p.add_argument("--validation-plants", type=integer(1), default=16, metavar="M", action=Given,
                    help="with --rig: held-out plants (seed 0) for the result's robust_measures (default 16)")
     add_common(p)
@@ -206,7 +209,7 @@ def format_result_poles(poles_re_im) -> str:
     return format_poles(np.array([complex(re, im) for re, im in poles_re_im]), compact=True)
 
 
-RIG_ONLY = ("plants", "plant_seed", "validation_plants")
+RIG_ONLY = ("plants", "plant_seed", "validation_plants", "tolerance")
 NOT_WITH_RIG = (("resume", "--resume"), ("checkpoint_every", "--checkpoint-every"), ("box", "--box"),
                 ("objective", "--objective"), ("arm_limit", "--arm-limit"),
                 ("eval_every", "--eval-every"), ("seed", "--seed"))
@@ -408,6 +411,11 @@ def _run_rig(args) -> int:
     args.dt = 1e-3
     check_steps(args)
     rig = load_rig_option(args)
+    if args.tolerance is not None:  # the identified plant's tolerances (ripjax.identify.tolerance)
+        from ..identify.tolerance import load_tolerance
+
+        with as_input_error():
+            rig = rig.replace(tolerance=load_tolerance(args.tolerance), tolerances=())
     load_params(args)  # a bad --params is one line before any work
     n_train = args.n_train if given(args, "n_train") else 128
     n_validation = args.n_validation if given(args, "n_validation") else 4096

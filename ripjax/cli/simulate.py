@@ -25,7 +25,8 @@ EPILOG = """examples:
   ripjax simulate --poles C2 --x0 0,0.3,0,0 --rig default --t-final 2 --out runs/c2_rig
 writes trajectory_<controller>.csv (t, x1..x4, u and the status held/fell/blew_up of every row; one file
 per controller and start), response.png (arm angle, pendulum angle and voltage against time, as in
-Figs. 12 and 14), run.json and params.toml.
+Figs. 12 and 14), run.json and params.toml; with --log also log_<controller>.csv, the run in the log format of
+ripjax identify (t,u,x1,x2, docs/identify.md).
 With --rig: the sampled rig loop on the nominal plant (--params); u_V is the held input, the CSVs gain
 theta1_rad, theta2_rad (encoder readings), v1_rad_per_s, v2_rad_per_s (rate estimates) and u_command_V
 (the law's output) on the sample rows, the verdicts are the rig's, and rig_response.png shows measured
@@ -44,7 +45,27 @@ def add_arguments(p) -> None:
     p.add_argument("--x0", action="append", metavar="X1,X2,X3,X4",
                    help=f"initial state ({STATE_HELP}); repeat for several starts (default: 0,0.3,0,0)")
     add_rig(p, "simulates the nominal plant (--params) on the rig and adds rig_response.png")
+    p.add_argument("--log", action="store_true",
+                   help="also write each run as a log for ripjax identify (log_<controller>.csv: t,u,x1,x2; "
+                        "with --rig the encoder readings and the held voltage at the rig's samples)")
     add_run_options(p)
+
+
+def write_run_log(path, t, u, x1, x2, comments) -> None:
+    """``--log``: one run in the log format of :mod:`ripjax.identify.logs`, up to its first non-finite row."""
+    import numpy as np
+
+    from ..identify.logs import Log, write_log
+
+    cols = [np.asarray(a, dtype=np.float64) for a in (t, u, x1, x2)]
+    ok = np.all(np.isfinite(np.stack(cols)), axis=0)
+    n = int(np.argmin(ok)) if not ok.all() else ok.size
+    write_log(path, Log(*(c[:n] for c in cols), name=str(path)), comments)
+
+
+def log_name(trajectory_name: str) -> str:
+    """``trajectory_c2.csv`` -> ``log_c2.csv``."""
+    return "log_" + trajectory_name.removeprefix("trajectory_")
 
 
 def outcome(traj, k=None) -> dict:
@@ -105,6 +126,11 @@ def run(args) -> int:
                               ([*(f"{v:.{digits}g}" for v in row), s]
                                for row, s in zip(np.column_stack([t, x, u]), status, strict=True)))
                     files.append(name)
+                    if args.log:
+                        write_run_log(out.path(log_name(name)), t, u, x[:, 0], x[:, 1],
+                                      [f"ripjax simulate --log: {c.label} from x(0) = {x0}, ideal loop (the input is "
+                                       "the continuous law sampled at each RK4 step)"])
+                        files.append(log_name(name))
                     settle = settling_time(t, x) if o["code"] == HELD else None
                     caught = bool(o["code"] == HELD and settled_mask(x[-1]))  # held and back home at t_f
                     results[name] = {"controller": c.label, "x0": x0, "MP_rad": o["MP_rad"], "verdict": o["verdict"],
@@ -214,6 +240,11 @@ def _run_rig(args, params, controllers, starts, K, rig) -> int:
                                 *("" if np.isnan(val) else f"{val:.{digits}g}" for val in srow)]
                                for row, s, srow in zip(np.column_stack([t, x, u]), status, sample, strict=True)))
                     files.append(name)
+                    if args.log:
+                        write_run_log(out.path(log_name(name)), tr.t_k, tr.u[k], tr.theta[k][:, 0], tr.theta[k][:, 1],
+                                      [f"ripjax simulate --log: {c.label} from x(0) = {x0}, {rig_title(rig)}",
+                                       "x1, x2: the encoder readings at t; u: the voltage held over [t, t + Ts)"])
+                        files.append(log_name(name))
                     held = code == HELD
                     settle = settling_time(t, x) if held else None
                     results[name] = {"controller": c.label, "x0": x0, "MP_rad": float(v.mp[k]),

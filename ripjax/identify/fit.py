@@ -1,0 +1,464 @@
+"""The fit of ``ripjax identify``: the plant's identifiable combinations from logged angles (issue 21).
+
+**Residual: the simulation error of the angles.**  Each log is cut into shooting segments of about
+``segment_s`` seconds (multiple shooting); segment ``j`` starts from its own unknown state ``x0_j`` and is
+integrated through the logged input (held per sample, RK4 between samples: :mod:`ripjax.identify.openloop`).
+With ``y_k`` the measured angles ``(x1, x2)`` and ``x_hat_k(theta, x0_j)`` the simulated state::
+
+    r_y = [ x_hat_k[:2](theta, x0_j) - y_k ]                      every sample k of every segment j
+    r_c = w (1, 1, tau, tau) * (x_hat_end_j(theta, x0_j) - x0_{j+1})   consecutive segments of one log
+
+and the fit minimises ``|r_y|^2 + |r_c|^2`` over the coordinates ``theta`` (:mod:`ripjax.identify.coords`:
+``a, c, m g L, Km, Be, Kf, Bp, ...``) and every segment's ``x0_j``.  The continuity residual ``r_c``
+(weight ``w``, rates weighted by the time ``tau``) makes the converged segments one trajectory, while the
+iterates may be discontinuous: that is what keeps a long log, or one that passes near the unstable upright,
+from turning the fit into a search for a phase (single shooting from a start 20 % off drifts by whole
+periods over 30 s and has many local minima).
+
+**Why Levenberg-Marquardt on ``jax.jacfwd``.**  The problem is a small nonlinear least-squares problem
+(tens of unknowns per second of log, a few dozen thousand residuals), where Gauss-Newton converges
+quadratically near the solution and needs no learning rate, and its ``J^T J`` *is* the covariance the
+standard errors need.  Forward mode fits the shape: each segment's residuals depend on ``p + 4``
+unknowns only (the coordinates and its own start), so ``jax.jacfwd`` pushes ``p + 4`` tangents through one
+scan per segment (``vmap`` over segments), with no reverse pass storing the trajectory.  Levenberg's damping
+``(J^T J + lambda diag(J^T J)) delta = -J^T r`` (Marquardt's scaling, so the step does not depend on units)
+with ``lambda`` divided by 3 on an accepted step and multiplied by 4 on a rejected one makes it robust far
+from the solution.  An optax optimiser (Adam) would need thousands of steps and a tuned rate for what
+Gauss-Newton does in ten.
+
+**Standard errors.**  ``Cov(theta) = s^2 [(J^T J)^-1]_theta`` with the residual variance ``s^2 = |r_y|^2 /
+(2 N - n_unknowns)`` (the Gauss-Newton covariance, as MATLAB's ``nlgreyest`` reports it), and the correlation
+matrix from it.  They assume independent measurement errors; encoder quantisation is close to that while the
+angles move, which the recovery study checks (``results/identify/``).
+
+Not converged (``max_iter`` iterations, or the damping grew without bound): :class:`~ripjax.errors.InputError`,
+so the CLI keeps nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..errors import InputError
+from ..params import Params
+from .coords import Coordinates, combinations, coordinates, params_of, raw_jacobian, raw_values
+from .logs import Log
+from .openloop import open_loop_states
+
+__all__ = ["FitSettings", "DEFAULT_SETTINGS", "FitResult", "Problem", "make_problem", "fit", "residuals",
+           "normal_equations", "NotConverged", "NON_NEGATIVE"]
+
+
+class NotConverged(InputError):
+    """The fit did not converge (a one-line error: the CLI writes nothing)."""
+
+
+class FitSettings(NamedTuple):
+    """Settings of :func:`fit`: shooting ``segment_s`` (s), at most ``max_iter`` LM iterations, convergence when
+    an accepted step lowers the cost by less than ``rtol`` (relative), continuity weight ``w`` and rate time
+    ``tau`` (s), ``n_sub`` RK4 steps per sample, the initial damping ``lambda0``."""
+
+    segment_s: float = 1.0
+    max_iter: int = 60
+    rtol: float = 1e-9
+    w: float = 100.0
+    tau: float = 0.02
+    n_sub: int = 1
+    lambda0: float = 1e-3
+
+
+DEFAULT_SETTINGS = FitSettings()
+
+
+class Problem(NamedTuple):
+    """The least-squares problem: the coordinates and the logs cut into padded segments."""
+
+    coords: Coordinates
+    H: np.ndarray  # (S, L) sample lengths (0: padding)
+    U: np.ndarray  # (S, L) held inputs
+    Y: np.ndarray  # (S, L, 2) measured angles
+    W: np.ndarray  # (S, L) 1 for a sample, 0 for padding
+    X0: np.ndarray  # (S, 4) initial guesses of the segments' starts
+    pairs: np.ndarray  # (P, 2) consecutive segments (j, j + 1) of one log
+    seg_log: np.ndarray  # (S,) which log
+    seg_start: np.ndarray  # (S,) first sample in its log
+    logs: tuple
+    n_sub: int
+    w: np.ndarray  # (4,) continuity weights
+
+    @property
+    def n_unknowns(self) -> int:
+        return len(self.coords.names) + 4 * self.H.shape[0]
+
+    @property
+    def n_residuals(self) -> int:
+        return int(2 * self.W.sum())
+
+
+def _rate_guess(t, y, k, half=10):
+    lo, hi = max(0, k - half), min(len(t) - 1, k + half)
+    return (y[hi] - y[lo]) / (t[hi] - t[lo])
+
+
+def _cut(n: int, seg: int) -> list:
+    """Segment starts: every ``seg`` samples; a last piece shorter than half a segment joins the one before."""
+    starts = list(range(0, n, seg))
+    if len(starts) > 1 and n - starts[-1] < max(2, seg // 2):
+        starts.pop()
+    return starts
+
+
+def make_problem(logs, template: Params, fit_keys=None, settings: FitSettings = None) -> Problem:
+    """Check the logs against the fit (before any work) and cut them into segments.
+
+    Raises:
+        InputError: a log whose pendulum angle never changes; fewer angle samples than unknowns; bad keys
+            (:func:`~ripjax.identify.coords.coordinates`).
+    """
+    settings = DEFAULT_SETTINGS if settings is None else settings
+    if isinstance(logs, Log):
+        logs = [logs]
+    logs = tuple(logs)
+    if not logs or not all(isinstance(g, Log) for g in logs):
+        raise InputError("logs must be one or more ripjax.identify.Log")
+    coords = coordinates(template, fit_keys)
+    for g in logs:
+        if np.ptp(g.x2) == 0:
+            raise InputError(f"{g.name}: the pendulum angle x2 never changes (it reads {g.x2[0]:g} rad throughout): "
+                             "nothing to identify; record the pendulum swinging (ripjax excite)")
+    starts, lens = [], []
+    for i, g in enumerate(logs):
+        h = float(np.median(np.diff(g.t)))
+        seg = max(2, int(round(settings.segment_s / h)))
+        s = _cut(g.n, seg)
+        for j, s0 in enumerate(s):
+            end = s[j + 1] if j + 1 < len(s) else g.n
+            starts.append((i, s0, end))
+            lens.append(end - s0)
+    S, L = len(starts), max(lens)
+    n_unknowns = len(coords.names) + 4 * S
+    n_samples = sum(g.n for g in logs)
+    if 2 * n_samples <= n_unknowns:
+        raise InputError(f"fewer samples than parameters: {n_samples} samples ({2 * n_samples} angles) for "
+                         f"{n_unknowns} unknowns ({len(coords.names)} combinations + 4 initial states of each of "
+                         f"{S} segments); record a longer log")
+    H, U, W = np.zeros((S, L)), np.zeros((S, L)), np.zeros((S, L))
+    Y, X0 = np.zeros((S, L, 2)), np.zeros((S, 4))
+    pairs, seg_log, seg_start = [], np.zeros(S, int), np.zeros(S, int)
+    for j, (i, s0, end) in enumerate(starts):
+        g = logs[i]
+        n = end - s0
+        W[j, :n] = 1.0
+        U[j, :n] = g.u[s0:end]
+        Y[j, :n, 0], Y[j, :n, 1] = g.x1[s0:end], g.x2[s0:end]
+        H[j, : n - 1] = np.diff(g.t[s0:end])
+        if end < g.n:  # the segment's last step reaches the next segment's start
+            H[j, n - 1] = g.t[end] - g.t[end - 1]
+            pairs.append((j, j + 1))
+        X0[j] = [g.x1[s0], g.x2[s0], _rate_guess(g.t, g.x1, s0), _rate_guess(g.t, g.x2, s0)]
+        seg_log[j], seg_start[j] = i, s0
+    w = settings.w * np.array([1.0, 1.0, settings.tau, settings.tau])
+    return Problem(coords, H, U, Y, W, X0, np.array(pairs, int).reshape(-1, 2), seg_log, seg_start, logs,
+                   int(settings.n_sub), w)
+
+
+# ---------------------------------------------------------------- the residual and its Jacobian (jitted)
+
+
+def _static(coords: Coordinates) -> tuple:
+    return (coords.names, coords.model, coords.friction, tuple(coords.fixed))
+
+
+def _rebuild(static, template, scale, fixed_vals) -> Coordinates:
+    names, model, friction, fixed_keys = static
+    return Coordinates(names, template, scale, dict(zip(fixed_keys, fixed_vals, strict=True)), model, friction)
+
+
+def _segment(static, template, scale, fixed_vals, n_sub, z, x0, h, u):
+    """One segment: the simulated angles at its samples (L, 2) and its end state (4,)."""
+    coords = _rebuild(static, template, scale, fixed_vals)
+    p = params_of(coords, template + scale * z)
+    xs = open_loop_states(p, x0, h, u, n_sub)
+    return xs[:-1, :2], xs[-1]
+
+
+@partial(jax.jit, static_argnames=("static", "n_sub"))
+def _forward(static, template, scale, fixed_vals, n_sub, z, X0, H, U):
+    f = lambda x0, h, u: _segment(static, template, scale, fixed_vals, n_sub, z, x0, h, u)  # noqa: E731
+    return jax.vmap(f)(X0, H, U)
+
+
+@partial(jax.jit, static_argnames=("static", "n_sub"))
+def _linearised(static, template, scale, fixed_vals, n_sub, z, X0, H, U, Y, W):
+    """Residuals and the normal-equation blocks of the angle residuals, per segment."""
+    def one(x0, h, u, y, wt):
+        f = lambda zz, xx: _segment(static, template, scale, fixed_vals, n_sub, zz, xx, h, u)  # noqa: E731
+        (ang, end) = f(z, x0)
+        (Jz, Jx), (Ez, Ex) = jax.jacfwd(f, argnums=(0, 1))(z, x0)
+        r = (ang - y) * wt[:, None]
+        Jz = (Jz * wt[:, None, None]).reshape(-1, z.size)
+        Jx = (Jx * wt[:, None, None]).reshape(-1, 4)
+        r = r.reshape(-1)
+        return r @ r, Jz.T @ Jz, Jz.T @ Jx, Jx.T @ Jx, Jz.T @ r, Jx.T @ r, end, Ez, Ex
+
+    return jax.vmap(one)(X0, H, U, Y, W)
+
+
+def _args(problem: Problem):
+    c = problem.coords
+    dt = jnp.result_type(float)
+    return (_static(c), jnp.asarray(c.template, dt), jnp.asarray(c.scale, dt),
+            jnp.asarray(np.array(list(c.fixed.values()), float), dt))
+
+
+def residuals(problem: Problem, z, X0) -> tuple:
+    """``(r_y (S, L, 2) with padding 0, r_c (P, 4))`` at the dimensionless coordinates ``z`` and the segment
+    starts ``X0`` (NumPy; what :func:`fit` minimises)."""
+    static, t, s, f = _args(problem)
+    ang, end = _forward(static, t, s, f, problem.n_sub, jnp.asarray(z), jnp.asarray(X0), jnp.asarray(problem.H),
+                        jnp.asarray(problem.U))
+    ry = (np.asarray(ang) - problem.Y) * problem.W[..., None]
+    P = problem.pairs
+    rc = (np.asarray(end)[P[:, 0]] - np.asarray(X0)[P[:, 1]]) * problem.w if len(P) else np.zeros((0, 4))
+    return ry, rc
+
+
+def _cost(problem, z, X0) -> float:
+    ry, rc = residuals(problem, z, X0)
+    c = float(np.sum(ry**2) + np.sum(rc**2))
+    return c if math.isfinite(c) else math.inf
+
+
+def normal_equations(problem: Problem, z, X0):
+    """``(cost, A, g)``: the cost ``|r_y|^2 + |r_c|^2`` and the Gauss-Newton normal equations ``A = J^T J``,
+    ``g = J^T r`` over the unknowns ``(z, X0 flattened)``, with ``J`` from ``jax.jacfwd`` per segment (what
+    :func:`fit` solves; the tests compare it with central differences of :func:`residuals`)."""
+    return _normal(problem, np.asarray(z, dtype=np.float64), np.asarray(X0, dtype=np.float64))
+
+
+def _normal(problem: Problem, z, X0):
+    """``(cost, A, g)`` of the Gauss-Newton normal equations over ``(z, X0 flattened)``."""
+    static, t, s, f = _args(problem)
+    out = _linearised(static, t, s, f, problem.n_sub, jnp.asarray(z), jnp.asarray(X0), jnp.asarray(problem.H),
+                      jnp.asarray(problem.U), jnp.asarray(problem.Y), jnp.asarray(problem.W))
+    cy, Azz, Azx, Axx, gz, gx, end, Ez, Ex = (np.asarray(a) for a in out)
+    p, S = z.size, X0.shape[0]
+    n = p + 4 * S
+    A, g = np.zeros((n, n)), np.zeros(n)
+    A[:p, :p] = Azz.sum(0)
+    g[:p] = gz.sum(0)
+    for j in range(S):
+        sl = slice(p + 4 * j, p + 4 * j + 4)
+        A[:p, sl] = Azx[j]
+        A[sl, :p] = Azx[j].T
+        A[sl, sl] = Axx[j]
+        g[sl] = gx[j]
+    cost = float(cy.sum())
+    w = problem.w
+    for j, k in problem.pairs:
+        rc = w * (end[j] - X0[k])
+        Jz, Jj, Jk = w[:, None] * Ez[j], w[:, None] * Ex[j], -np.diag(w)
+        sj, sk = slice(p + 4 * j, p + 4 * j + 4), slice(p + 4 * k, p + 4 * k + 4)
+        blocks = ((slice(0, p), Jz), (sj, Jj), (sk, Jk))
+        for si, Ji in blocks:
+            g[si] += Ji.T @ rc
+            for sm, Jm in blocks:
+                A[si, sm] += Ji.T @ Jm
+        cost += float(rc @ rc)
+    return (cost if math.isfinite(cost) else math.inf), A, g
+
+
+class FitResult(NamedTuple):
+    """What :func:`fit` returns.
+
+    Attributes:
+        names: the fitted combinations; ``estimate``, ``se`` (standard errors), ``corr`` (correlation matrix)
+            and ``cov`` in the same order and in physical units.
+        params: the fitted plant (raw values: the fixed ones at the template); ``raw_se`` the delta-method
+            standard errors of the raw values the combinations determine.
+        combinations: ``a, b, c, mgL, Km, ...`` of the fitted plant (``b`` derived).
+        fixed: the raw parameters kept at the template, with why.
+        sigma: the residual standard deviation (rad); ``rms`` per log ``{"x1": ..., "x2": ...}``.
+        simulated: per log the simulated angles (N, 2) of the fitted segments.
+        iterations, converged, wall_s, history (cost per accepted iteration), n_residuals, n_unknowns,
+        segments (count), X0 (the segments' fitted starts), z (dimensionless coordinates), clipped (estimates
+        below 0 of keys that cannot be negative, set to 0 in ``params``).
+    """
+
+    names: tuple
+    estimate: np.ndarray
+    se: np.ndarray
+    corr: np.ndarray
+    cov: np.ndarray
+    params: Params
+    raw_se: dict
+    combinations: dict
+    fixed: dict
+    sigma: float
+    rms: list
+    simulated: list
+    iterations: int
+    converged: bool
+    wall_s: float
+    history: list
+    n_residuals: int
+    n_unknowns: int
+    segments: int
+    X0: np.ndarray
+    z: np.ndarray
+    clipped: dict
+
+    def table(self) -> dict:
+        """``{name: {"estimate", "se", "rel_se"}}`` for the records."""
+        return {n: {"estimate": float(v), "se": float(s), "rel_se": float(s / abs(v)) if v else None}
+                for n, v, s in zip(self.names, self.estimate, self.se, strict=True)}
+
+
+_WHY_FIXED = {
+    "m": "the scale: every torque constant scaled by one factor gives the same angles, so the logs cannot "
+         "determine it; kept at the template (weigh the pendulum)",
+    "g": "known",
+}
+
+
+def fit(logs, template: Params, fit_keys=None, settings: FitSettings = None, progress=None,
+        problem: Problem | None = None) -> FitResult:
+    """Fit the plant to ``logs`` (:class:`~ripjax.identify.Log`, one or several experiments) from ``template``.
+
+    ``fit_keys``: raw parameter names to free (default: all of the template's model keys but ``g``; the rigid
+    body's ``m, r, L, Je`` become the combinations ``a, c, m g L``, see :mod:`ripjax.identify.coords`).
+    ``progress(iteration, cost, lambda)`` is called after each iteration.
+
+    Raises:
+        InputError: bad logs or keys (:func:`make_problem`); :class:`NotConverged`.
+
+    Example:
+        >>> import numpy as np
+        >>> from ripjax import load_params
+        >>> from ripjax.identify import excitation, fit, log_from_arrays, simulate_open_loop
+        >>> true = load_params("qube-servo-2")
+        >>> e = excitation(true, t_chirp=3.0, t_pump=1.0, t_free=1.0)
+        >>> x = simulate_open_loop(true, e.t, e.u, [0.0, np.pi, 0.0, 0.0])
+        >>> log = log_from_arrays(e.t, e.u, x[:, 0], x[:, 1])
+        >>> r = fit(log, true.replace(Km=0.006, Be=0.0004), ["Km", "Be"])
+        >>> [round(float(v), 6) for v in r.estimate]  # the true Km = 0.005, Be = 0.00048
+        [0.005, 0.00048]
+    """
+    t_start = time.perf_counter()
+    settings = DEFAULT_SETTINGS if settings is None else settings
+    problem = make_problem(logs, template, fit_keys, settings) if problem is None else problem
+    coords = problem.coords
+    p = len(coords.names)
+    z = np.zeros(p)
+    X0 = problem.X0.copy()
+    cost, A, g = _normal(problem, z, X0)
+    if not math.isfinite(cost):
+        raise NotConverged("the fit cannot start: the template's simulation of the logs is not finite")
+    lam = settings.lambda0
+    history, converged, it = [cost], False, 0
+    for it in range(1, settings.max_iter + 1):
+        D = np.maximum(np.diag(A), 1e-12 * max(np.diag(A).max(), 1e-300))
+        accepted = False
+        while lam < 1e12:
+            try:
+                delta = np.linalg.solve(A + lam * np.diag(D), -g)
+            except np.linalg.LinAlgError:
+                lam *= 4
+                continue
+            z_new, X_new = z + delta[:p], X0 + delta[p:].reshape(-1, 4)
+            c_new = _cost(problem, z_new, X_new)
+            if c_new < cost:
+                accepted = True
+                break
+            lam *= 4
+        if not accepted:
+            converged = _small(A, g, cost)
+            break
+        decrease = (cost - c_new) / cost
+        z, X0 = z_new, X_new
+        cost, A, g = _normal(problem, z, X0)
+        history.append(cost)
+        lam = max(lam / 3, 1e-12)
+        if progress is not None:
+            progress(it, cost, lam)
+        if decrease < settings.rtol or np.max(np.abs(delta[:p])) < 1e-10:
+            converged = True
+            break
+    if not converged:
+        raise NotConverged(f"the fit did not converge in {it} iterations (cost {cost:.3g} rad^2, damping "
+                           f"{lam:.2g}); nothing was kept. Check that the template is within a factor of 2 of the "
+                           "rig, that the logs are in radians (or give --counts-per-rev) and x2 = 0 is upright")
+    return _result(problem, z, X0, A, cost, it, history, time.perf_counter() - t_start)
+
+
+def _small(A, g, cost) -> bool:
+    """No decrease possible: converged when the gradient is negligible relative to the cost's scale."""
+    return float(np.max(np.abs(g) / np.sqrt(np.maximum(np.diag(A), 1e-300)))) < 1e-6 * math.sqrt(max(cost, 1e-300))
+
+
+def _result(problem: Problem, z, X0, A, cost, iterations, history, wall) -> FitResult:
+    coords = problem.coords
+    p = len(coords.names)
+    ry, rc = residuals(problem, z, X0)
+    ssr = float(np.sum(ry**2))
+    dof = problem.n_residuals - problem.n_unknowns
+    s2 = ssr / dof
+    Ainv = np.linalg.pinv(A, rcond=1e-14, hermitian=True)
+    cov_z = s2 * Ainv[:p, :p]
+    theta = coords.template + coords.scale * z
+    cov = cov_z * np.outer(coords.scale, coords.scale)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    d = np.where(se > 0, se, 1.0)
+    corr = cov / np.outer(d, d)
+    raw = raw_values(coords, theta)
+    keys, Jr = raw_jacobian(coords, theta)
+    raw_cov = Jr @ cov @ Jr.T
+    raw_se = {k: float(math.sqrt(max(raw_cov[i, i], 0.0))) for i, k in enumerate(keys) if k not in coords.fixed}
+    clipped = {k: v for k, v in raw.items() if k in NON_NEGATIVE and v < 0}
+    params = _plant({**raw, **dict.fromkeys(clipped, 0.0)}, coords.model)
+    if params is None:
+        bad = ", ".join(f"{k} = {v:.3g}" for k, v in raw.items() if k in ("m", "r", "L", "Je") and v <= 0)
+        raise NotConverged(f"the fit converged to a plant that is not physical ({bad}); nothing was kept. "
+                           "Check the template and the logs, or fix these keys at the template (--fit without them)")
+    sim = _stitch(problem, z, X0)
+    rms = []
+    for g, s in zip(problem.logs, sim, strict=True):
+        rms.append({"x1": float(np.sqrt(np.mean((s[:, 0] - g.x1) ** 2))),
+                    "x2": float(np.sqrt(np.mean((s[:, 1] - g.x2) ** 2)))})
+    fixed = {k: {"value": v, "why": _WHY_FIXED.get(k, "not in --fit")} for k, v in coords.fixed.items()}
+    return FitResult(coords.names, theta, se, corr, cov, params, raw_se, combinations(params), fixed,
+                     math.sqrt(s2), rms, sim, iterations, True, wall, history, problem.n_residuals,
+                     problem.n_unknowns, problem.H.shape[0], X0, z, clipped)
+
+
+NON_NEGATIVE = ("Be", "Kf", "Bp", "tau_c_arm", "tau_c_pend", "u_deadband")
+"""Keys that cannot be negative: an estimate below 0 (noise about a true 0) is set to 0 in :attr:`FitResult.params`
+and listed in :attr:`FitResult.clipped` (the estimate and its standard error are reported as they came)."""
+
+
+def _plant(raw, model):
+    try:
+        return Params(**raw, model=model)
+    except InputError:
+        return None
+
+
+def _stitch(problem: Problem, z, X0) -> list:
+    """The simulated angles of the fitted segments, per log (N, 2)."""
+    static, t, s, f = _args(problem)
+    ang, _ = _forward(static, t, s, f, problem.n_sub, jnp.asarray(z), jnp.asarray(X0), jnp.asarray(problem.H),
+                      jnp.asarray(problem.U))
+    ang = np.asarray(ang)
+    out = [np.zeros((g.n, 2)) for g in problem.logs]
+    for j in range(ang.shape[0]):
+        n = int(problem.W[j].sum())
+        i, s0 = problem.seg_log[j], problem.seg_start[j]
+        out[i][s0 : s0 + n] = ang[j, :n]
+    return out
