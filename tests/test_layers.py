@@ -14,7 +14,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "ripjax"
 
-LAYER = {"core": 0, "paper": 1, "search": 1, "viz": 2, "cli": 3, "design": 3}
+LAYER = {"core": 0, "paper": 1, "search": 1, "identify": 1, "export": 1, "viz": 2, "cli": 3, "design": 3}
 """Rank of each layer; a module may import its own rank or lower."""
 
 CORE_RULES = {
