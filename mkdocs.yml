@@ -94,6 +94,7 @@ nav:
   - Pole search: search.md
   - A real rig: rig.md
   - The full model and presets: furuta.md
+  - Exporting a controller: export.md
   - CLI: cli.md
   - python-control interop: interop.md
   - Designer: design.md
@@ -109,6 +110,7 @@ nav:
       - Sharding: api/sharding.md
       - ripjax.paper: api/paper.md
       - ripjax.search: api/search.md
+      - ripjax.export: api/export.md
       - ripjax.viz: api/viz.md
       - ripjax.cli: api/cli.md
       - ripjax.design: api/design.md

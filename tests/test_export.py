@@ -171,8 +171,8 @@ def test_the_compiled_c_runs_the_rig_loop(c_lib, spec, plant, trace):
                 k3 = f(x + 0.5 * DT * k2, u)
                 k4 = f(x + DT * k3, u)
                 x = x + DT / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        assert np.abs(np.array(us) - u_rig).max() <= 1e-9
-        assert np.abs(np.array(xs) - x_rig[::n_sub][: len(xs)]).max() <= 1e-9
+        assert np.abs(np.array(us) - u_rig).max() <= TOL_V  # measured: 2e-16 V and 1.5e-14 in the state
+        assert np.abs(np.array(xs) - x_rig[::n_sub][: len(xs)]).max() <= 1e-12
 
 
 # ----------------------------------------------------------------------------------------------
@@ -294,7 +294,7 @@ def test_the_linear_model_of_the_sampled_loop_follows_the_rig_loop(delay):
             pred.append(z[:4])
             z = M @ z
         got = tr.x[:: rig.substeps(DT)][: len(pred)]
-        if expect_stable:  # the nonlinear terms are ~1e-8 of the state at this size
+        if expect_stable:  # the nonlinear terms are ~1e-8 of the state at this size (measured: 5e-8)
             assert np.abs(np.array(pred) - got).max() <= 1e-6 * np.abs(got).max()
         else:
             assert np.abs(got[-1]).max() > 1e3 * np.abs(x0).max() and np.abs(pred[-1]).max() > 1e3 * 1e-4
