@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import re
 
+from ..errors import InputError
+from ..export.names import DEFAULT_NAME, FORMAT_NAMES, check_name
 from .options import CLIError, OptionValueError, add_common, add_out, add_params, add_u_max, given, load_params
 from .output import OutputFolder, check_out_folder, record
 
@@ -22,12 +24,8 @@ poles and rig it was designed for, and the equations (docs/export.md). The poles
 --params plant's linearisation; a pole with Re >= 0, a placement that fails, or a sampled loop that
 is not stable on the rig (the linear model's spectral radius >= 1) is refused."""
 
-FORMAT_NAMES = ("c", "python", "matlab", "json")
-"""The formats of :data:`ripjax.export.FORMATS` (named here so that the parser imports no JAX)."""
-
-
 def parse_formats(text: str) -> tuple:
-    """``--format``: one of :data:`FORMAT_NAMES`, or several comma-separated."""
+    """``--format``: one of :data:`ripjax.export.names.FORMAT_NAMES`, or several comma-separated."""
     names = [t.strip().lower() for t in str(text).split(",")]
     bad = [t for t in names if t not in FORMAT_NAMES]
     if bad or not names:
@@ -61,15 +59,11 @@ def parse_counts(text: str) -> tuple:
 
 
 def parse_name(text: str) -> str:
-    """``--name``: what :func:`ripjax.export.check_name` accepts (checked here without importing JAX)."""
-    import keyword
-
-    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,39}", str(text)) or keyword.iskeyword(text) or text in (
-            "end", "function", "switch", "case", "otherwise", "classdef", "parfor", "spmd", "persistent", "global"):
-        raise OptionValueError(f"--name must be a letter followed by letters, digits or _ (at most 40 characters, "
-                               f"no Python or MATLAB keyword: it names the C functions, the MATLAB function and the "
-                               f"Python module), got {text!r}")
-    return str(text)
+    """``--name``: what :func:`ripjax.export.names.check_name` accepts."""
+    try:
+        return check_name(text, what="--name")
+    except InputError as exc:
+        raise OptionValueError(str(exc)) from None
 
 
 def add_arguments(p) -> None:
@@ -83,7 +77,7 @@ def add_arguments(p) -> None:
                         "the default)")
     p.add_argument("--format", action="append", type=parse_formats, metavar="FMT",
                    help="c, python, matlab or json; repeat (or comma-separate) for several (required)")
-    p.add_argument("--name", type=parse_name, default="ripjax_controller", metavar="NAME",
+    p.add_argument("--name", type=parse_name, default=DEFAULT_NAME, metavar="NAME",
                    help="base name of the files and prefix of the C functions (default: ripjax_controller)")
     p.add_argument("--x-ref", type=parse_x_ref, default=None, metavar="X1,X2,X3,X4",
                    help="the reference, u = -K (xhat - x_ref) (default: 0,0,0,0: arm at its zero, pendulum upright)")
