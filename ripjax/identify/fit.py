@@ -63,7 +63,8 @@ class NotConverged(InputError):
 class FitSettings(NamedTuple):
     """Settings of :func:`fit`: shooting ``segment_s`` (s), at most ``max_iter`` LM iterations, convergence when
     an accepted step lowers the cost by less than ``rtol`` (relative), continuity weight ``w`` and rate time
-    ``tau`` (s), ``n_sub`` RK4 steps per sample, the initial damping ``lambda0``."""
+    ``tau`` (s), ``n_sub`` RK4 steps per sample, the initial damping ``lambda0``, and the run of ``block_s`` seconds
+    over which the robust standard errors let the measurement errors be correlated."""
 
     segment_s: float = 1.0
     max_iter: int = 60
@@ -72,6 +73,7 @@ class FitSettings(NamedTuple):
     tau: float = 0.02
     n_sub: int = 1
     lambda0: float = 1e-3
+    block_s: float = 0.1
 
 
 DEFAULT_SETTINGS = FitSettings()
@@ -92,6 +94,7 @@ class Problem(NamedTuple):
     logs: tuple
     n_sub: int
     w: np.ndarray  # (4,) continuity weights
+    block: int  # samples per block of the robust standard errors
 
     @property
     def n_unknowns(self) -> int:
@@ -165,8 +168,10 @@ def make_problem(logs, template: Params, fit_keys=None, settings: FitSettings = 
         X0[j] = [g.x1[s0], g.x2[s0], _rate_guess(g.t, g.x1, s0), _rate_guess(g.t, g.x2, s0)]
         seg_log[j], seg_start[j] = i, s0
     w = settings.w * np.array([1.0, 1.0, settings.tau, settings.tau])
+    h = float(np.median(np.concatenate([np.diff(g.t) for g in logs])))
+    block = int(min(L, max(1, round(settings.block_s / h))))
     return Problem(coords, H, U, Y, W, X0, np.array(pairs, int).reshape(-1, 2), seg_log, seg_start, logs,
-                   int(settings.n_sub), w)
+                   int(settings.n_sub), w, block)
 
 
 # ---------------------------------------------------------------- the residual and its Jacobian (jitted)
@@ -195,18 +200,26 @@ def _forward(static, template, scale, fixed_vals, n_sub, z, X0, H, U):
     return jax.vmap(f)(X0, H, U)
 
 
-@partial(jax.jit, static_argnames=("static", "n_sub"))
-def _linearised(static, template, scale, fixed_vals, n_sub, z, X0, H, U, Y, W):
-    """Residuals and the normal-equation blocks of the angle residuals, per segment."""
+@partial(jax.jit, static_argnames=("static", "n_sub", "block"))
+def _linearised(static, template, scale, fixed_vals, n_sub, z, X0, H, U, Y, W, block):
+    """Residuals and the normal-equation blocks of the angle residuals, per segment; and the blocks of the
+    sandwich's middle term: the scores ``J^T r`` summed over runs of ``block`` samples, multiplied out."""
     def one(x0, h, u, y, wt):
         f = lambda zz, xx: _segment(static, template, scale, fixed_vals, n_sub, zz, xx, h, u)  # noqa: E731
         (ang, end) = f(z, x0)
         (Jz, Jx), (Ez, Ex) = jax.jacfwd(f, argnums=(0, 1))(z, x0)
-        r = (ang - y) * wt[:, None]
-        Jz = (Jz * wt[:, None, None]).reshape(-1, z.size)
-        Jx = (Jx * wt[:, None, None]).reshape(-1, 4)
-        r = r.reshape(-1)
-        return r @ r, Jz.T @ Jz, Jz.T @ Jx, Jx.T @ Jx, Jz.T @ r, Jx.T @ r, end, Ez, Ex
+        r = (ang - y) * wt[:, None]  # (L, 2)
+        Jz = Jz * wt[:, None, None]  # (L, 2, p)
+        Jx = Jx * wt[:, None, None]
+        sz = jnp.einsum("lap,la->lp", Jz, r)  # per-sample scores
+        sx = jnp.einsum("lap,la->lp", Jx, r)
+        n = sz.shape[0]
+        pad = (-n) % block
+        Sz = jnp.pad(sz, ((0, pad), (0, 0))).reshape(-1, block, sz.shape[1]).sum(1)
+        Sx = jnp.pad(sx, ((0, pad), (0, 0))).reshape(-1, block, 4).sum(1)
+        Jz, Jx, r = Jz.reshape(-1, z.size), Jx.reshape(-1, 4), r.reshape(-1)
+        return (r @ r, Jz.T @ Jz, Jz.T @ Jx, Jx.T @ Jx, Jz.T @ r, Jx.T @ r, end, Ez, Ex,
+                Sz.T @ Sz, Sz.T @ Sx, Sx.T @ Sx)
 
     return jax.vmap(one)(X0, H, U, Y, W)
 
@@ -243,23 +256,28 @@ def normal_equations(problem: Problem, z, X0):
     return _normal(problem, np.asarray(z, dtype=np.float64), np.asarray(X0, dtype=np.float64))
 
 
-def _normal(problem: Problem, z, X0):
-    """``(cost, A, g)`` of the Gauss-Newton normal equations over ``(z, X0 flattened)``."""
-    static, t, s, f = _args(problem)
-    out = _linearised(static, t, s, f, problem.n_sub, jnp.asarray(z), jnp.asarray(X0), jnp.asarray(problem.H),
-                      jnp.asarray(problem.U), jnp.asarray(problem.Y), jnp.asarray(problem.W))
-    cy, Azz, Azx, Axx, gz, gx, end, Ez, Ex = (np.asarray(a) for a in out)
-    p, S = z.size, X0.shape[0]
+def _assemble(p, S, zz, zx, xx):
     n = p + 4 * S
-    A, g = np.zeros((n, n)), np.zeros(n)
-    A[:p, :p] = Azz.sum(0)
-    g[:p] = gz.sum(0)
+    A = np.zeros((n, n))
+    A[:p, :p] = zz.sum(0)
     for j in range(S):
         sl = slice(p + 4 * j, p + 4 * j + 4)
-        A[:p, sl] = Azx[j]
-        A[sl, :p] = Azx[j].T
-        A[sl, sl] = Axx[j]
-        g[sl] = gx[j]
+        A[:p, sl] = zx[j]
+        A[sl, :p] = zx[j].T
+        A[sl, sl] = xx[j]
+    return A
+
+
+def _normal(problem: Problem, z, X0, meat: bool = False):
+    """``(cost, A, g)`` of the Gauss-Newton normal equations over ``(z, X0 flattened)`` (and with ``meat`` the
+    sandwich's middle term ``M``)."""
+    static, t, s, f = _args(problem)
+    out = _linearised(static, t, s, f, problem.n_sub, jnp.asarray(z), jnp.asarray(X0), jnp.asarray(problem.H),
+                      jnp.asarray(problem.U), jnp.asarray(problem.Y), jnp.asarray(problem.W), problem.block)
+    cy, Azz, Azx, Axx, gz, gx, end, Ez, Ex, Mzz, Mzx, Mxx = (np.asarray(a) for a in out)
+    p, S = z.size, X0.shape[0]
+    A = _assemble(p, S, Azz, Azx, Axx)
+    g = np.concatenate([gz.sum(0), gx.ravel()])
     cost = float(cy.sum())
     w = problem.w
     for j, k in problem.pairs:
@@ -272,7 +290,10 @@ def _normal(problem: Problem, z, X0):
             for sm, Jm in blocks:
                 A[si, sm] += Ji.T @ Jm
         cost += float(rc @ rc)
-    return (cost if math.isfinite(cost) else math.inf), A, g
+    cost = cost if math.isfinite(cost) else math.inf
+    if meat:
+        return cost, A, g, _assemble(p, S, Mzz, Mzx, Mxx)
+    return cost, A, g
 
 
 class FitResult(NamedTuple):
@@ -314,11 +335,13 @@ class FitResult(NamedTuple):
     X0: np.ndarray
     z: np.ndarray
     clipped: dict
+    se_gn: np.ndarray
 
     def table(self) -> dict:
         """``{name: {"estimate", "se", "rel_se"}}`` for the records."""
-        return {n: {"estimate": float(v), "se": float(s), "rel_se": float(s / abs(v)) if v else None}
-                for n, v, s in zip(self.names, self.estimate, self.se, strict=True)}
+        return {n: {"estimate": float(v), "se": float(s), "rel_se": float(s / abs(v)) if v else None,
+                    "se_gauss_newton": float(sg)}
+                for n, v, s, sg in zip(self.names, self.estimate, self.se, self.se_gn, strict=True)}
 
 
 _WHY_FIXED = {
@@ -411,10 +434,13 @@ def _result(problem: Problem, z, X0, A, cost, iterations, history, wall) -> FitR
     dof = problem.n_residuals - problem.n_unknowns
     s2 = ssr / dof
     Ainv = np.linalg.pinv(A, rcond=1e-14, hermitian=True)
-    cov_z = s2 * Ainv[:p, :p]
+    _, _, _, M = _normal(problem, z, X0, meat=True)
+    scale2 = np.outer(coords.scale, coords.scale)
+    cov_gn = s2 * Ainv[:p, :p] * scale2
+    cov = (Ainv @ M @ Ainv)[:p, :p] * scale2 * (problem.n_residuals / dof)
     theta = coords.template + coords.scale * z
-    cov = cov_z * np.outer(coords.scale, coords.scale)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se_gn = np.sqrt(np.maximum(np.diag(cov_gn), 0.0))
     d = np.where(se > 0, se, 1.0)
     corr = cov / np.outer(d, d)
     raw = raw_values(coords, theta)
@@ -435,7 +461,7 @@ def _result(problem: Problem, z, X0, A, cost, iterations, history, wall) -> FitR
     fixed = {k: {"value": v, "why": _WHY_FIXED.get(k, "not in --fit")} for k, v in coords.fixed.items()}
     return FitResult(coords.names, theta, se, corr, cov, params, raw_se, combinations(params), fixed,
                      math.sqrt(s2), rms, sim, iterations, True, wall, history, problem.n_residuals,
-                     problem.n_unknowns, problem.H.shape[0], X0, z, clipped)
+                     problem.n_unknowns, problem.H.shape[0], X0, z, clipped, se_gn)
 
 
 NON_NEGATIVE = ("Be", "Kf", "Bp", "tau_c_arm", "tau_c_pend", "u_deadband")
