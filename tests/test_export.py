@@ -343,3 +343,12 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, argv, messag
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert r.stderr.startswith("ripjax export: error: ") and message in r.stderr, r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_reference_and_the_counts_may_start_with_a_minus():
+    from ripjax.cli.app import build_parser
+    from ripjax.cli.options import normalise_argv
+
+    argv = normalise_argv(["export", "--x-ref", "-0.1,0,0,0", "--counts-at-zero", "-5,-1024", "--out", "x"])
+    args = build_parser().parse_args(argv)
+    assert args.x_ref == (-0.1, 0.0, 0.0, 0.0) and args.counts_at_zero == (-5, -1024)

@@ -6,7 +6,17 @@ import re
 
 from ..errors import InputError
 from ..export.names import DEFAULT_NAME, FORMAT_NAMES, check_name
-from .options import CLIError, OptionValueError, add_common, add_out, add_params, add_u_max, given, load_params
+from .options import (
+    CLIError,
+    OptionValueError,
+    add_common,
+    add_out,
+    add_params,
+    add_u_max,
+    given,
+    load_params,
+    parse_gain,
+)
 from .output import OutputFolder, check_out_folder, record
 
 NAME = "export"
@@ -35,15 +45,12 @@ def parse_formats(text: str) -> tuple:
 
 
 def parse_x_ref(text: str) -> tuple:
-    """``--x-ref``: four finite numbers (rad, rad, rad/s, rad/s)."""
-    parts = [t for t in re.split(r"[,\s]+", str(text).strip().strip("[]()")) if t]
+    """``--x-ref``: four finite numbers (rad, rad, rad/s, rad/s), written as ``--gain`` is."""
     try:
-        values = tuple(float(t) for t in parts)
-    except ValueError:
-        values = ()
-    if len(values) != 4 or not all(abs(v) < float("inf") for v in values):
-        raise OptionValueError(f"--x-ref needs four finite numbers x1,x2,x3,x4 (rad, rad, rad/s, rad/s), got {text!r}")
-    return values
+        return parse_gain(text)
+    except OptionValueError:
+        raise OptionValueError(f"--x-ref needs four finite numbers x1,x2,x3,x4 (rad, rad, rad/s, rad/s), "
+                               f"got {text!r}") from None
 
 
 def parse_counts(text: str) -> tuple:

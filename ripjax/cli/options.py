@@ -239,7 +239,7 @@ def parse_state(text: str, float32: bool = False) -> list:
 
 # Options whose value may start with '-' and is not a number (a pole list, a state): argparse would
 # take "-1,-5,..." for an option, so "--poles -1,..." is rewritten as "--poles=-1,..." before parsing.
-_VALUE_OPTIONS = ("--poles", "--compare", "--x0", "--init", "--gain")
+_VALUE_OPTIONS = ("--poles", "--compare", "--x0", "--init", "--gain", "--x-ref", "--counts-at-zero")
 
 
 def normalise_argv(argv) -> list:
