@@ -212,6 +212,12 @@ SLOW_TESTS = {
     "test_docs_examples.py": {"test_the_example_prints_what_the_page_shows"},
     "test_docstrings.py": {"test_docstring_examples_run"},
     "test_experiments.py": {"test_axis_reach"},
+    "test_export.py": {"test_the_sequences_exercise_both_clips_and_the_filter",  # these share the rig trace (4 s)
+        "test_the_compiled_c_gives_ripjaxs_voltages_on_ripjaxs_counts",
+        "test_init_starts_the_rate_filter_again_from_rest", "test_the_compiled_c_runs_the_rig_loop",
+        "test_the_python_module_gives_the_same_voltages",
+        "test_octave_runs_the_matlab_function_to_the_same_voltages",
+        "test_the_linear_model_of_the_sampled_loop_follows_the_rig_loop"},
     "test_first_day.py": {"test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_caught",
         "test_long_waits_say_what_they_do_on_stderr_only_when_asked_or_on_a_terminal"},
     "test_furuta.py": {"test_dop853_agrees_on_verdicts_near_the_caught_boundary",
