@@ -172,7 +172,7 @@ KEEP_TOGETHER = {
     # and each worker would build the fixture again
     "test_animate.py", "test_checkpoint.py", "test_cli.py", "test_design.py", "test_design_browser.py",
     "test_design_server.py", "test_docs_site.py", "test_experiments.py", "test_imports.py", "test_plots.py",
-    "test_precision.py", "test_report.py", "test_robust.py", "test_sharding.py",
+    "test_precision.py", "test_report.py", "test_robust.py", "test_sharding.py", "test_export.py",
 }
 
 
