@@ -8,14 +8,14 @@ from ..errors import InputError
 from ..export.names import DEFAULT_NAME, FORMAT_NAMES, check_name
 from .options import (
     CLIError,
+    Given,
     OptionValueError,
-    add_common,
     add_out,
     add_params,
-    add_u_max,
     given,
     load_params,
     parse_gain,
+    parse_u_max,
 )
 from .output import OutputFolder, check_out_folder, record
 
@@ -92,11 +92,13 @@ def add_arguments(p) -> None:
                    help="the arm's and the pendulum's encoder count at x1 = 0 and x2 = 0 (upright); e.g. 0,1024 "
                         "for a 2048-count pendulum encoder zeroed hanging and turned up the positive way "
                         "(default: 0,0)")
-    add_u_max(p)
+    p.add_argument("--u-max", type=parse_u_max, default=None, metavar="VOLTS", action=Given,
+                   help="the voltage limit the output is clipped to, or 'none' (default: the rig profile's u_max)")
     p.add_argument("--optimized", metavar="FILE", default=None,
                    help="where optimized[:NAME] looks (default: results/optimized_poles.json)")
     add_out(p, "exported controller")
-    add_common(p)
+    p.add_argument("--quiet", action="store_true", help="no summary (errors are still printed)")
+    # no --float32: the gain is placed in float64 on a float64 linearisation, whatever the model
 
 
 def _rig(args):
