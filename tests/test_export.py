@@ -86,27 +86,32 @@ def _compiler():
     return shutil.which("gcc") or shutil.which("cc")
 
 
-@pytest.fixture(scope="module")
-def c_lib(spec, tmp_path_factory):
+def compile_c(spec, folder, name="rip"):
+    """The exported C of ``spec`` built as a shared library and loaded (ctypes), or the test skipped."""
     cc = _compiler()
     if cc is None:
         pytest.skip("no C compiler (gcc or cc) on PATH: the compiled-C checks need one")
-    folder = tmp_path_factory.mktemp("c_export")
-    for name, text in export_files(spec, "c", "rip").items():
-        (folder / name).write_text(text)
-    so = folder / "librip.so"
+    for fname, text in export_files(spec, "c", name).items():
+        (folder / fname).write_text(text)
+    so = folder / f"lib{name}.so"
     # C99, every warning an error, and no C library at all (no allocation, no libm): an undefined
     # symbol would fail the link
     cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-ffp-contract=off", "-fPIC",
-           "-shared", "-nostdlib", "-Wl,--no-undefined", "-o", str(so), str(folder / "rip.c")]
+           "-shared", "-nostdlib", "-Wl,--no-undefined", "-o", str(so), str(folder / f"{name}.c")]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     lib = ctypes.CDLL(str(so))
-    lib.rip_step.restype = lib.rip_step_counts.restype = ctypes.c_double
-    lib.rip_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double]
-    lib.rip_step_counts.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64]
-    lib.rip_init.argtypes = [ctypes.c_void_p]
+    step, step_counts, init = (getattr(lib, f"{name}_{f}") for f in ("step", "step_counts", "init"))
+    step.restype = step_counts.restype = ctypes.c_double
+    step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double]
+    step_counts.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64]
+    init.argtypes = [ctypes.c_void_p]
     return lib
+
+
+@pytest.fixture(scope="module")
+def c_lib(spec, tmp_path_factory):
+    return compile_c(spec, tmp_path_factory.mktemp("c_export"))
 
 
 class _CState(ctypes.Structure):
@@ -181,13 +186,7 @@ def test_the_compiled_c_runs_the_rig_loop(c_lib, spec, plant, trace):
 
 @pytest.fixture(scope="module")
 def py_module(spec, tmp_path_factory):
-    folder = tmp_path_factory.mktemp("py_export")
-    path = folder / "rip_py.py"
-    path.write_text(export_files(spec, "python", "rip_py")["rip_py.py"])
-    module_spec = importlib.util.spec_from_file_location("rip_py", path)
-    module = importlib.util.module_from_spec(module_spec)
-    module_spec.loader.exec_module(module)
-    return module
+    return _load_python(spec, tmp_path_factory.mktemp("py_export"), "rip_py")
 
 
 def test_the_python_module_gives_the_same_voltages(py_module, c_lib, spec, trace, counts):
@@ -196,6 +195,28 @@ def test_the_python_module_gives_the_same_voltages(py_module, c_lib, spec, trace
     assert np.array_equal(u, _run_counts(lambda: CController(c_lib), counts))  # the same operations: the same bits
     assert py_module.K == spec.K and py_module.TS == RIG.Ts and py_module.U_MAX == RIG.u_max
     assert py_module.Q == RIG.q and py_module.A == RIG.a and py_module.COUNTS_AT_ZERO == ZERO
+
+
+def _load_python(spec, folder, name):
+    path = folder / f"{name}.py"
+    path.write_text(export_files(spec, "python", name)[f"{name}.py"])
+    module_spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    return module
+
+
+def test_without_a_voltage_limit_nothing_is_clipped_in_any_format(tmp_path):
+    spec = design_controller("C2", rig=RIG.replace(u_max=math.inf, delay=True))
+    assert spec.u_max is None and spec.delay
+    lib = compile_c(spec, tmp_path)  # -Werror: no unused limit left behind
+    py = _load_python(spec, tmp_path, "rip_py")
+    code = re.sub(r"/\*.*?\*/", "", "".join(export_files(spec, "c").values()), flags=re.DOTALL)
+    assert py.U_MAX is None and "U_MAX" not in code
+    counts = np.random.default_rng(0).integers(-300, 300, size=(1, 200, 2))  # up to 0.9 rad: tens of volts
+    u = _run_counts(py.Controller, counts)
+    assert np.abs(u).max() > 20 and np.array_equal(u, _run_counts(lambda: CController(lib), counts))
+    assert json.loads(spec_to_json(spec))["u_max"] is None and spec_from_json(spec_to_json(spec)) == spec
 
 
 def test_the_python_module_imports_nothing(spec):
