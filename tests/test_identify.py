@@ -218,3 +218,24 @@ def test_excite_writes_the_sequence_and_a_synthetic_log_the_fit_reads(tmp_path):
     assert log.t[1] == pytest.approx(0.002) and np.allclose(log.x2 / q, np.round(log.x2 / q))  # the rig's Ts, encoder
     r = run_captured(["excite", "--out", tmp_path / "seq.csv"])
     assert r.returncode == 2 and "already exists" in r.stderr
+    # the same sequence applied to another plant (what a rig does with the file)
+    r = run_captured(["excite", "--sequence", tmp_path / "seq.csv", "--params", "srv02-rotpen", "--simulate",
+                      "--out", tmp_path / "other.csv"])
+    assert r.returncode == 0, r.stderr
+    other = read_log(tmp_path / "other.csv")
+    np.testing.assert_allclose(other.u, e.u, rtol=1e-9, atol=1e-12)
+    x = simulate_open_loop(load_params("srv02-rotpen"), e.t, e.u, [0.0, np.pi, 0.0, 0.0])
+    np.testing.assert_allclose(other.x2, np.round(x[:, 1] / q) * q, atol=1e-9)  # default rig: 2048 counts
+    r = run_captured(["excite", "--sequence", tmp_path / "seq.csv", "--out", tmp_path / "x.csv"])
+    assert r.returncode == 2 and "--sequence needs --simulate" in r.stderr and not (tmp_path / "x.csv").exists()
+
+
+def test_optimize_takes_the_tolerance_only_with_the_rig(tmp_path):
+    (tmp_path / "tol.toml").write_text("[tolerance]\ndefault = 0.0\nKm = 0.02\nBe = 0.3\n")
+    assert load_tolerance(tmp_path / "tol.toml") == {"default": 0.0, "Be": 0.3, "Km": 0.02}
+    r = run_captured(["optimize", "--tolerance", tmp_path / "tol.toml", "--out", tmp_path / "o.json"])
+    assert r.returncode == 2 and "--tolerance needs --rig" in r.stderr
+    (tmp_path / "bad.toml").write_text("[tolerance]\nKm = 1.5\n")
+    r = run_captured(["optimize", "--rig", "default", "--tolerance", tmp_path / "bad.toml", "--out", tmp_path / "o.json"])
+    assert r.returncode == 2 and "tolerance.Km must be a fraction in [0, 1)" in r.stderr
+    assert not (tmp_path / "o.json").exists()

@@ -13,6 +13,7 @@ HELP = "write the recommended identification experiment (a voltage sequence), or
 EPILOG = """examples:
   ripjax excite --params qube-servo-2 --out runs/experiment.csv
   ripjax excite --params srv02-rotpen --rig srv02-rotpen --simulate --out runs/synthetic_log.csv
+  ripjax excite --sequence runs/experiment.csv --params my_guess.toml --rig qube-servo-2 --simulate --out runs/log.csv
 writes a CSV in the log format of ripjax identify (docs/identify.md): t,u and, with --simulate, the
 open-loop response x1,x2 of --params to it (the input held per sample, RK4 between samples; with --rig the
 rig profile's sample time, voltage limit, delay and encoder quantisation), so any plant ripjax simulates gives
@@ -28,6 +29,9 @@ def add_arguments(p) -> None:
     add_params(p)
     add_rig(p, "its Ts, u_max, delay and encoder (with --simulate)")
     p.add_argument("--simulate", action="store_true", help="also the open-loop response x1,x2 of --params")
+    p.add_argument("--sequence", metavar="FILE", default=None,
+                   help="with --simulate: the voltage sequence of this file (t,u, e.g. an earlier excite's) instead "
+                        "of designing one on --params; its sample times must be the rig's Ts")
     p.add_argument("--t-chirp", type=positive_float, default=17.0, metavar="S", help="chirp length (default 17)")
     p.add_argument("--t-pump", type=float, default=3.0, metavar="S", help="resonant pump length (default 3)")
     p.add_argument("--t-free", type=float, default=10.0, metavar="S", help="free swing at 0 V (default 10)")
@@ -58,13 +62,15 @@ def run(args) -> int:
     import numpy as np
 
     from ..identify.excite import excitation
-    from ..identify.logs import COLUMNS, write_log
+    from ..identify.logs import COLUMNS, read_sequence, write_log
     from ..identify.synthetic import rig_log
     from ..rig import DEFAULT_RIG
 
     out = check_out_csv(args.out, args.force)
     if args.counts_per_rev is not None and (not args.simulate or args.counts_per_rev < 1):
         raise CLIError("--counts-per-rev needs --simulate and a whole number >= 1")
+    if args.sequence is not None and not args.simulate:
+        raise CLIError("--sequence needs --simulate (it is the input of the simulated log)")
     args.dt, args.t_final = 1e-3, None
     rig = load_rig_option(args)
     params = load_params(args)
@@ -73,13 +79,19 @@ def run(args) -> int:
     with as_input_error():
         e = excitation(params, Ts=profile.Ts, t_chirp=args.t_chirp, t_pump=args.t_pump, t_free=args.t_free,
                        f0=args.f0, f1=args.f1, amplitude=args.amplitude, u_max=u_max)
-    comments = [
-        "ripjax excite: the recommended identification experiment (docs/identify.md)",
-        f"plant: {args.params or 'Table 1'} ({params.model} model); start at rest, pendulum hanging (x2 = pi)",
-        f"chirp {e.f0:g}-{e.f1:g} Hz over {e.parts['chirp'][0]:g}-{e.parts['chirp'][1]:g} s, pump at "
-        f"{e.f_pump:.3g} Hz over {e.parts['pump'][0]:g}-{e.parts['pump'][1]:g} s, 0 V (free swing) "
-        f"{e.parts['free'][0]:g}-{e.parts['free'][1]:g} s; amplitude {e.amplitude:.4g} V, Ts = {profile.Ts:g} s",
-    ]
+        if args.sequence is not None:
+            t, u = read_sequence(args.sequence)
+            e = e._replace(t=t - t[0], u=u, amplitude=float(abs(u).max()))
+    plant = f"plant: {args.params or 'Table 1'} ({params.model} model); start at rest, pendulum hanging (x2 = pi)"
+    if args.sequence is None:
+        comments = [
+            "ripjax excite: the recommended identification experiment (docs/identify.md)", plant,
+            f"chirp {e.f0:g}-{e.f1:g} Hz over {e.parts['chirp'][0]:g}-{e.parts['chirp'][1]:g} s, pump at "
+            f"{e.f_pump:.3g} Hz over {e.parts['pump'][0]:g}-{e.parts['pump'][1]:g} s, 0 V (free swing) "
+            f"{e.parts['free'][0]:g}-{e.parts['free'][1]:g} s; amplitude {e.amplitude:.4g} V, Ts = {profile.Ts:g} s",
+        ]
+    else:
+        comments = [f"ripjax excite --simulate: the voltage sequence of {args.sequence}", plant]
     if args.simulate:
         with as_input_error():
             log = rig_log(params, e.t, e.u, rig=profile, name=str(out))

@@ -12,7 +12,7 @@ standard errors (:func:`~ripjax.identify.tolerance.tolerance_table`), the deriva
 from .._lazy import face as _face
 
 _NAMES = {
-    **dict.fromkeys(["COLUMNS", "Log", "read_log", "write_log", "log_from_arrays"], "logs"),
+    **dict.fromkeys(["COLUMNS", "Log", "read_log", "read_sequence", "write_log", "log_from_arrays"], "logs"),
     **dict.fromkeys(["Excitation", "excitation", "hanging_frequency"], "excite"),
     **dict.fromkeys(["simulate_open_loop", "open_loop_states", "HeldInput"], "openloop"),
     **dict.fromkeys(["Coordinates", "coordinates", "combinations", "default_fit_keys"], "coords"),

@@ -26,10 +26,14 @@ with ``lambda`` divided by 3 on an accepted step and multiplied by 4 on a reject
 from the solution.  An optax optimiser (Adam) would need thousands of steps and a tuned rate for what
 Gauss-Newton does in ten.
 
-**Standard errors.**  ``Cov(theta) = s^2 [(J^T J)^-1]_theta`` with the residual variance ``s^2 = |r_y|^2 /
-(2 N - n_unknowns)`` (the Gauss-Newton covariance, as MATLAB's ``nlgreyest`` reports it), and the correlation
-matrix from it.  They assume independent measurement errors; encoder quantisation is close to that while the
-angles move, which the recovery study checks (``results/identify/``).
+**Standard errors.**  The Gauss-Newton covariance with the residual variance, ``s^2 [(J^T J)^-1]_theta`` with
+``s^2 = |r_y|^2 / (2 N - n_unknowns)`` (as MATLAB's ``nlgreyest`` reports it: :attr:`FitResult.se_gn`), assumes
+independent measurement errors.  Encoder quantisation errors are not: an angle that moves slowly, or rests,
+stays on one count for many samples (seconds, when the arm stops during the free swing).  The reported
+:attr:`FitResult.se` is therefore the sandwich ``[A^-1 M A^-1]_theta 2N / (2N - n_unknowns)``, ``A = J^T J``,
+``M = sum_b S_b S_b^T`` with ``S_b`` the score ``J^T r`` summed over a block ``b`` (by default one shooting
+segment: the cluster-robust covariance), and the correlation matrix comes from it.  The recovery study
+(``results/identify/``) measures how often each covers the actual error.
 
 Not converged (``max_iter`` iterations, or the damping grew without bound): :class:`~ripjax.errors.InputError`,
 so the CLI keeps nothing.
@@ -64,7 +68,8 @@ class FitSettings(NamedTuple):
     """Settings of :func:`fit`: shooting ``segment_s`` (s), at most ``max_iter`` LM iterations, convergence when
     an accepted step lowers the cost by less than ``rtol`` (relative), continuity weight ``w`` and rate time
     ``tau`` (s), ``n_sub`` RK4 steps per sample, the initial damping ``lambda0``, and the run of ``block_s`` seconds
-    over which the robust standard errors let the measurement errors be correlated."""
+    over which the robust standard errors let the measurement errors be correlated (``None``: one shooting
+    segment, the cluster-robust covariance with the segments as clusters)."""
 
     segment_s: float = 1.0
     max_iter: int = 60
@@ -73,7 +78,7 @@ class FitSettings(NamedTuple):
     tau: float = 0.02
     n_sub: int = 1
     lambda0: float = 1e-3
-    block_s: float = 0.1
+    block_s: float | None = None
 
 
 DEFAULT_SETTINGS = FitSettings()
@@ -169,7 +174,7 @@ def make_problem(logs, template: Params, fit_keys=None, settings: FitSettings = 
         seg_log[j], seg_start[j] = i, s0
     w = settings.w * np.array([1.0, 1.0, settings.tau, settings.tau])
     h = float(np.median(np.concatenate([np.diff(g.t) for g in logs])))
-    block = int(min(L, max(1, round(settings.block_s / h))))
+    block = L if settings.block_s is None else int(min(L, max(1, round(settings.block_s / h))))
     return Problem(coords, H, U, Y, W, X0, np.array(pairs, int).reshape(-1, 2), seg_log, seg_start, logs,
                    int(settings.n_sub), w, block)
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import InputError, quoted
 
-__all__ = ["COLUMNS", "Log", "read_log", "write_log", "log_from_arrays", "MAX_LOG_BYTES"]
+__all__ = ["COLUMNS", "Log", "read_log", "read_sequence", "write_log", "log_from_arrays", "MAX_LOG_BYTES"]
 
 COLUMNS = ("t", "u", "x1", "x2")
 """The columns of a log, in the order :func:`write_log` writes them."""
@@ -110,6 +110,22 @@ def read_log(path, counts_per_rev=None) -> Log:
         [0.5, 0.5]
     """
     counts = _check_counts(counts_per_rev)
+    name = str(path)
+    col = _read_columns(path, COLUMNS, COLUMNS)
+    if counts is not None:
+        scale = 2.0 * math.pi / counts
+        col["x1"], col["x2"] = col["x1"] * scale, col["x2"] * scale
+    return Log(col["t"], col["u"], col["x1"], col["x2"], name=name)
+
+
+def read_sequence(path) -> tuple:
+    """``(t, u)`` of a voltage sequence: a file of the log format with the columns ``t,u`` (what ``ripjax excite``
+    writes without ``--simulate``) or a whole log (its ``x1, x2`` are ignored); the checks of :func:`read_log`."""
+    col = _read_columns(path, ("t", "u"), COLUMNS)
+    return col["t"], col["u"]
+
+
+def _read_columns(path, required, allowed) -> dict:
     p = Path(path)
     name = str(path)
     if not p.is_file():
@@ -132,7 +148,7 @@ def read_log(path, counts_per_rev=None) -> Log:
             continue
         fields = [f.strip() for f in s.split(",")]
         if header is None:
-            header = _read_header(name, lineno, fields)
+            header = _read_header(name, lineno, fields, required, allowed)
             continue
         if len(fields) != len(header):
             raise InputError(f"{name}, line {lineno}: expected {len(header)} values ({','.join(header)}), "
@@ -151,31 +167,27 @@ def read_log(path, counts_per_rev=None) -> Log:
                              f"after {rows[-1][0][header.index('t')]!r} (line {rows[-1][1]})")
         rows.append((values, lineno))
     if header is None:
-        raise InputError(f"log {name} has no header line; expected the columns {','.join(COLUMNS)}")
+        raise InputError(f"log {name} has no header line; expected the columns {','.join(required)}")
     if len(rows) < 2:
         raise InputError(f"log {name}: a log needs at least 2 samples, got {len(rows)}")
     data = np.array([r[0] for r in rows], dtype=np.float64)
-    col = {c: data[:, header.index(c)] for c in COLUMNS}
-    if counts is not None:
-        scale = 2.0 * math.pi / counts
-        col["x1"], col["x2"] = col["x1"] * scale, col["x2"] * scale
-    return Log(col["t"], col["u"], col["x1"], col["x2"], name=name)
+    return {c: data[:, header.index(c)] for c in header}
 
 
-def _read_header(name, lineno, fields) -> list:
+def _read_header(name, lineno, fields, required=COLUMNS, allowed=COLUMNS) -> list:
     seen = set()
     for f in fields:
-        if f not in COLUMNS:
+        if f not in allowed:
             what = "a number" if _is_number(f) else f"column {quoted(f, 40)}"
             raise InputError(f"{name}, line {lineno}: unknown {what} in the header; expected the columns "
-                             f"{','.join(COLUMNS)} (in any order, nothing else)")
+                             f"{','.join(required)} (in any order, nothing else)")
         if f in seen:
             raise InputError(f"{name}, line {lineno}: column {f} appears twice in the header")
         seen.add(f)
-    missing = [c for c in COLUMNS if c not in seen]
+    missing = [c for c in required if c not in seen]
     if missing:
         raise InputError(f"{name}, line {lineno}: missing column(s) {','.join(missing)}; expected the columns "
-                         f"{','.join(COLUMNS)}")
+                         f"{','.join(required)}")
     return fields
 
 
