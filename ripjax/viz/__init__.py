@@ -11,8 +11,10 @@ Anything else is imported from its module.
 from .._lazy import face as _face
 
 _NAMES = {
-    **dict.fromkeys(["new_figure", "save", "plot_mp_sweep", "plot_mp_lines", "plot_responses", "plot_region_map",
-                     "plot_region_maps", "outcome_categories", "OUTCOME_LABELS"], "plots"),
+    **dict.fromkeys(["new_figure", "save"], "style"),
+    **dict.fromkeys(["plot_mp_sweep", "plot_mp_lines"], "mp_plots"),
+    **dict.fromkeys(["plot_responses"], "responses"),
+    **dict.fromkeys(["plot_region_map", "plot_region_maps", "outcome_categories", "OUTCOME_LABELS"], "regions"),
     **dict.fromkeys(["write_figures", "write_reproduction"], "paper_figures"),
     **dict.fromkeys(["render_animation"], "animate"),
     **dict.fromkeys(["build_report"], "report"),

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..params import PAPER_PARAMS, Params
-from .plots import FAIL_COLOR
+from .style import FAIL_COLOR
 
 __all__ = ["frame_indices", "fall_times", "render_animation", "animate"]
 
@@ -58,7 +58,7 @@ def _check_runs(t, runs) -> dict:
 def fall_times(t, runs: dict) -> dict:
     """``{label: time}`` at which each run of ``runs`` (``{label: (x, u)}``) fell (``|x2|`` first reached
     pi) or blew up, ``None`` where it held: the times :func:`render_animation` marks "fell at t = ..."."""
-    from .plots import run_arrays
+    from .responses import run_arrays
 
     t = np.asarray(t, dtype=float)
     return {label: run_arrays(run, t)[2] for label, run in _check_runs(t, runs).items()}
@@ -95,7 +95,7 @@ def render_animation(
     from matplotlib.animation import PillowWriter
     from matplotlib.patches import Circle, Rectangle
 
-    from .plots import controller_color, new_figure
+    from .style import controller_color, new_figure
 
     t = np.asarray(t, dtype=float)
     data = _check_runs(t, runs)

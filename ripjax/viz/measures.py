@@ -56,7 +56,7 @@ def _plane_states(plane, nx: int, ny: int):
 
 def region_categories(v, ny: int, nx: int) -> np.ndarray:
     """The region-map categories (:func:`ripjax.viz.plots.outcome_categories`) of a grid of verdicts."""
-    from .plots import outcome_categories
+    from .regions import outcome_categories
 
     return outcome_categories(v).reshape(ny, nx)
 

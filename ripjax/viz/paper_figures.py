@@ -14,7 +14,9 @@ from pathlib import Path
 
 from ..paper.reproduce import RESPONSE_STARTS, Reproduction, reproduce
 from ..params import PAPER_PARAMS, Params
-from .plots import plot_mp_sweep, plot_responses, save
+from .mp_plots import plot_mp_sweep
+from .responses import plot_responses
+from .style import save
 
 __all__ = ["FIGURE_FILES", "mp_figure", "response_figure", "write_figures", "write_reproduction"]
 

@@ -104,7 +104,7 @@ def _measure_tables(measures: dict, limits) -> str:
 
 
 def _pole_sets_table(sets: dict, measures: dict) -> Html:
-    from .plots import poles_label
+    from .style import poles_label
 
     rows = []
     for name, e in sets.items():
@@ -115,7 +115,7 @@ def _pole_sets_table(sets: dict, measures: dict) -> Html:
 
 
 def _optimized_figures(sets: dict, measures: dict, limits) -> tuple:
-    from .plots import plot_region_maps
+    from .regions import plot_region_maps
 
     ax_x, ax_y, xr, yr = REGION_PLANE
     regions, sweeps = [], []

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plots import new_figure
+from .style import new_figure
 
 __all__ = ["robust_figure"]
 

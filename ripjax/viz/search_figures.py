@@ -20,7 +20,9 @@ import numpy as np
 from ..closed_loop import simulate
 from ..metrics import AXES, FAIL_ANGLE, max_pendulum_angle, verdicts
 from ..search.space import DEFAULT_BOX
-from .plots import new_figure, outcome_categories, plot_region_maps, plot_responses, poles_label, save
+from .regions import outcome_categories, plot_region_maps
+from .responses import plot_responses
+from .style import new_figure, poles_label, save
 
 __all__ = ["write_table", "make_figures", "setting_title", "pole_figure", "training_figure", "PLANES"]
 

@@ -1,0 +1,131 @@
+"""Arm angle, pendulum angle and motor voltage against time (the paper's Figs. 12 and 14): a run is drawn
+up to its fall, faded a moment after it, and the scales come from the runs that held."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.lines import Line2D
+
+from ..closed_loop import FAIL_ANGLE, HELD
+from .style import FAIL_COLOR, _colors, new_figure
+
+__all__ = ["plot_responses", "run_arrays"]
+
+_UNITS = ("rad", "rad", "V")
+_FALL_TAIL_S = 0.25
+"""How long a fallen run is drawn (faded) after its fall."""
+
+
+def run_arrays(run, t):
+    """``(x, u, event_time)`` of a run given as a :class:`~ripjax.closed_loop.Trajectory` or an ``(x, u)``
+    pair on the time grid ``t``; ``event_time`` is when the run fell (``|x2|`` first reached pi) or blew
+    up (a non-finite sample), ``None`` if it held."""
+    if hasattr(run, "event_time"):
+        x, u = np.asarray(run.x, dtype=float), np.asarray(run.u, dtype=float)
+        ev = float(np.asarray(run.event_time))
+        return x, u, (None if math.isnan(ev) or int(np.asarray(run.verdict)) == HELD else ev)
+    x, u = (np.asarray(a, dtype=float) for a in run)
+    bad = (np.abs(x[:, 1]) >= FAIL_ANGLE) | ~np.isfinite(x).all(axis=1) | ~np.isfinite(u)
+    return x, u, (float(t[int(np.argmax(bad))]) if bad.any() else None)
+
+
+def _span(arrays, pad=0.08, floor=1e-3):
+    lo = min(float(np.nanmin(a)) for a in arrays)
+    hi = max(float(np.nanmax(a)) for a in arrays)
+    width = max(hi - lo, floor)
+    return lo - pad * width, hi + pad * width
+
+
+def plot_responses(t, trajectories: dict, starts, *, title: str = "", u_max=None):
+    """Arm angle, pendulum angle and motor voltage against time (Figs. 12 and 14).
+
+    Args:
+        t: (T,) time grid.
+        trajectories: ``{name: [run per start]}``; a run is a :class:`~ripjax.closed_loop.Trajectory`
+            (its ``event_time`` marks the fall) or an ``(x (T, 4), u (T,))`` pair (the fall is then the
+            first sample with ``|x2| >= pi`` or a non-finite value).
+        starts: the column titles, one per start.
+        u_max: the voltage limit to draw (dotted), or ``None``.
+
+    A run that fell is drawn solid up to its fall, faded for a quarter second after it, and then
+    not at all; a red cross and "fell at t = ..." mark the fall.  The scales come from the runs that
+    held (from the part before the fall when none held), so a fallen run's spin never flattens the
+    others; the pendulum panel shows +/- pi (the fall level) when a run fell.
+    """
+    ncol = len(starts)
+    fig = new_figure((max(5.2 * ncol, 8.0), 7.8))
+    axes = np.asarray(fig.subplots(3, ncol, sharex=True, squeeze=False))
+    t = np.asarray(t, dtype=float)
+    names = list(trajectories)
+    colors = _colors(names)
+    any_fell_anywhere = False
+    for col, start in enumerate(starts):
+        parts = {n: run_arrays(trajectories[n][col], t) for n in names}
+        fell_any = any(p[2] is not None for p in parts.values())
+        any_fell_anywhere |= fell_any
+        held_parts = [p for p in parts.values() if p[2] is None]
+        scale_parts = held_parts or [(x[t <= ev], u[t <= ev], ev) for x, u, ev in parts.values()]
+        for name, (x, u, ev) in parts.items():
+            c = colors[name]
+            series = (x[:, 0], x[:, 1], u)
+            valid = t <= (math.inf if ev is None else ev)
+            tail = (t >= (ev or 0.0)) & (t <= (ev or 0.0) + _FALL_TAIL_S) if ev is not None else np.zeros_like(valid)
+            for r, y in enumerate(series):
+                axes[r, col].plot(t[valid], y[valid], color=c, lw=1.5)
+                if ev is not None:
+                    axes[r, col].plot(t[tail], y[tail], color=c, lw=1.0, alpha=0.3)
+                    k = int(np.argmax(t >= ev))
+                    axes[r, col].axvline(ev, color=c, ls=":", lw=0.9)
+                    axes[r, col].plot([t[k]], [y[k]], "x", color=FAIL_COLOR, ms=9, mew=2, zorder=5, clip_on=True)
+            if ev is not None:
+                left = ev < 0.75 * t[-1]
+                axes[1, col].annotate(f"{name} fell at t = {ev:.2f} s", xy=(ev, 0.62),
+                                      xycoords=("data", "axes fraction"),
+                                      xytext=(5 if left else -5, 0), textcoords="offset points", color=c, fontsize=8,
+                                      ha="left" if left else "right", va="center",
+                                      bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.85))
+        for r, idx in enumerate((0, 1, None)):
+            arrays = [p[1] if idx is None else p[0][:, idx] for p in scale_parts]
+            if r == 2 and u_max is not None:
+                arrays.append(np.array([-u_max, u_max]))
+            lo, hi = _span(arrays)
+            if r == 1 and fell_any:
+                lo, hi = min(lo, -1.15 * FAIL_ANGLE), max(hi, 1.15 * FAIL_ANGLE)
+            axes[r, col].set_ylim(lo, hi)
+            notes = []
+            for name, (x, u, ev) in parts.items():
+                y = (u if idx is None else x[:, idx])[t <= (math.inf if ev is None else ev)]
+                if y.size and (y.min() < lo or y.max() > hi):
+                    notes.append(f"{name} off scale before its fall: {y.min():.3g} to {y.max():.3g} {_UNITS[r]}")
+            if notes:
+                axes[r, col].text(0.99, 0.03, "\n".join(notes), transform=axes[r, col].transAxes, ha="right",
+                                  va="bottom", fontsize=7, color="0.25",
+                                  bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="0.8", alpha=0.9))
+        if fell_any:
+            for s in (1, -1):
+                axes[1, col].axhline(s * FAIL_ANGLE, color=FAIL_COLOR, ls="--", lw=0.8)
+            axes[1, col].text(t[-1], FAIL_ANGLE, "+π: fell ", color=FAIL_COLOR, fontsize=8, ha="right", va="bottom")
+            axes[1, col].text(t[-1], -FAIL_ANGLE, "−π: fell ", color=FAIL_COLOR, fontsize=8, ha="right", va="top")
+        if u_max is not None:
+            for s in (1, -1):
+                axes[2, col].axhline(s * u_max, color="gray", ls=":", lw=0.8)
+            axes[2, col].text(t[-1], u_max, f"limit ±{u_max:g} V ", color="gray", fontsize=8, ha="right", va="top")
+        axes[0, col].set_title(start)
+        axes[2, col].set_xlabel("time [s]")
+        axes[2, col].set_xlim(t[0], t[-1])
+        for r in range(3):
+            axes[r, col].grid(True, alpha=0.3)
+    axes[0, 0].set_ylabel(r"arm angle $x_1$ [rad]")
+    axes[1, 0].set_ylabel(r"pendulum angle $x_2$ [rad]")
+    axes[2, 0].set_ylabel("motor voltage $u$ [V]")
+    handles = [Line2D([], [], color=colors[n], lw=1.5, label=n) for n in names]
+    if any_fell_anywhere:
+        handles.append(Line2D([], [], color=FAIL_COLOR, marker="x", ms=8, mew=2, ls="none",
+                              label=f"fall (|x2| = π); faded: the next {_FALL_TAIL_S:g} s, then not drawn"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles) if ncol > 1 else min(len(handles), 3),
+               fontsize=8, frameon=False)
+    if title:
+        fig.suptitle(title)
+    return fig
