@@ -1,8 +1,9 @@
 """Where a command's results go: the whole folder or nothing, and one writer at a time.
 
 * :func:`check_out_folder` checks ``--out`` before any work and writes nothing.
-* :class:`FileLock` is an ``fcntl.flock`` on the sibling ``<out>.lock`` (non-blocking): a second
-  ``ripjax`` command on the same ``--out`` is refused at once with the holder's pid.
+* :class:`~ripjax.cli.lock.FileLock` (:mod:`ripjax.cli.lock`) is an ``fcntl.flock`` on the sibling
+  ``<out>.lock`` (non-blocking): a second ``ripjax`` command on the same ``--out`` is refused at once
+  with the holder's pid.
 * :class:`OutputFolder` writes into the sibling ``<out>.tmp-<pid>`` and renames it into place only
   when the command has finished.  With ``--force`` on an existing folder the two are exchanged in one
   ``renameat2(RENAME_EXCHANGE)`` (Linux), then the old one is deleted; where that call is missing the
@@ -10,8 +11,10 @@
   never arrived.  So a SIGKILL at any point leaves the old or the new complete folder, plus at most a
   stale ``<out>.tmp-<pid>`` that the next command on that ``--out`` removes.  A failed write (full
   disk, I/O error) removes the temporary folder and is reported as one line naming the file.
-* :func:`record` writes ``run.json`` and ``params.toml``; :func:`save_figure` and :func:`stamp_png`
-  put the command line and settings into a PNG's metadata.
+* :mod:`ripjax.cli.provenance` says how the results were made: ``record`` writes ``run.json`` and
+  ``params.toml``; ``save_figure`` and ``stamp_png`` put the command line and settings into a PNG's
+  metadata.  Its names, the lock's and :class:`~ripjax.cli.write_error.WriteError` are importable from
+  here too, as before.
 """
 
 from __future__ import annotations
@@ -19,32 +22,20 @@ from __future__ import annotations
 import errno
 import json
 import os
-import shlex
 import shutil
 import sys
-import zlib
 from contextlib import contextmanager
-from datetime import datetime, timezone
 from pathlib import Path
 
 from .. import _testhook
+from .lock import FileLock
 from .options import CLIError
+from .provenance import command_line, png_metadata, precision, record, save_figure, stamp_png, write_csv
+from .write_error import WriteError, describe_os_error
 
 __all__ = ["WriteError", "check_out_folder", "check_out_parent", "make_parents", "remove_empty", "FileLock",
            "OutputFolder", "record", "save_figure", "png_metadata", "stamp_png", "write_csv", "describe_os_error",
-           "progress_bar"]
-
-
-class WriteError(OSError):
-    """Writing the results failed (a full disk, an I/O error); the message names the file and the cause."""
-
-
-def describe_os_error(exc: OSError) -> str:
-    """One line: ``FILE: cause`` (or the error's own text when it names no file)."""
-    if isinstance(exc, WriteError) or exc.filename is None:
-        return str(exc)
-    cause = exc.strerror or str(exc)
-    return f"{exc.filename}: {cause}"
+           "progress_bar", "command_line", "precision"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -178,71 +169,6 @@ def remove_empty(created: list) -> None:
             created.pop().rmdir()
         except OSError:
             break
-
-
-# ----------------------------------------------------------------------------------------------
-# the lock
-
-
-class FileLock:
-    """A non-blocking ``fcntl.flock`` on ``path`` (the sibling ``<out>.lock``), holding the pid.
-
-    The holder deletes the file when it releases it; a taker checks that the file it locked is still
-    the one at ``path`` (else it retries), so deleting it never lets two writers in.
-    """
-
-    def __init__(self, path, what):
-        self.path, self.what, self._fd = Path(path), str(what), None
-
-    def acquire(self) -> FileLock:
-        import fcntl
-
-        while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as exc:
-                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                    os.close(fd)
-                    raise
-                try:
-                    pid = os.read(fd, 32).decode(errors="replace").strip()
-                finally:
-                    os.close(fd)
-                holder = f"pid {pid}" if pid.isdigit() else "another process"
-                raise CLIError(f"another ripjax command is writing to {self.what} "
-                               f"(lock {self.path} held by {holder})") from None
-            try:
-                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
-            except FileNotFoundError:
-                same = False
-            if same:
-                break
-            os.close(fd)  # the holder deleted it between our open and our lock: take the new one
-        self._fd = fd
-        try:
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
-        except OSError as exc:
-            self.release()
-            raise WriteError(f"cannot write the lock file {self.path}: {exc.strerror}") from exc
-        return self
-
-    def release(self) -> None:
-        if self._fd is None:
-            return
-        try:
-            os.unlink(self.path)
-        except OSError:
-            pass
-        os.close(self._fd)
-        self._fd = None
-
-    def __enter__(self):
-        return self.acquire()
-
-    def __exit__(self, *exc):
-        self.release()
 
 
 # ----------------------------------------------------------------------------------------------
@@ -417,110 +343,7 @@ class OutputFolder:
 
 
 # ----------------------------------------------------------------------------------------------
-# what goes into the folder
-
-
-def command_line(args) -> str:
-    return shlex.join(["ripjax", *args._argv])
-
-
-def precision() -> str:
-    import jax
-
-    return "float64" if jax.config.jax_enable_x64 else "float32"
-
-
-def record(folder: OutputFolder, args, params, settings: dict, controllers=None, gains=None, files=(),
-           results=None) -> dict:
-    """``run.json`` (what was run, with what) and ``params.toml`` (loads back with --params)."""
-    import jax
-
-    from .. import __version__
-    from ..params import params_to_toml
-    from ..poles import format_poles
-
-    rec = {
-        "command": command_line(args),
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "ripjax_version": __version__,
-        "jax_version": jax.__version__,
-        "precision": precision(),
-        "params": params.to_dict(),
-        "params_file": None if getattr(args, "params", None) is None else str(args.params),
-        "settings": settings,
-    }
-    if controllers is not None:
-        rec["controllers"] = [
-            {"label": c.label, "slug": c.slug, "source": c.source, "poles": format_poles(c.poles),
-             "poles_re_im": [[float(p.real), float(p.imag)] for p in c.poles],
-             "K": [float(k) for k in gains[c.label]], "optimised_for_u_max": c.u_max}
-            for c in controllers
-        ]
-    if results is not None:
-        rec["results"] = results
-    rec["files"] = sorted({*files, "run.json", "params.toml"})
-    folder.path("params.toml").write_text(params_to_toml(params, header=f"parameters of {rec['command']}"))
-    folder.path("run.json").write_text(json.dumps(rec, indent=2, ensure_ascii=False) + "\n")
-    return rec
-
-
-def png_metadata(args, settings: dict) -> dict:
-    from .. import __version__
-
-    return {"Software": f"ripjax {__version__}", "Source": command_line(args), "Comment": json.dumps(settings)}
-
-
-def save_figure(fig, path: Path, args, settings: dict) -> Path:
-    """A PNG with the command line and settings in its metadata."""
-    import matplotlib.pyplot as plt
-
-    fig.savefig(path, dpi=130, metadata=png_metadata(args, settings))
-    plt.close(fig)
-    return path
-
-
-_PNG = b"\x89PNG\r\n\x1a\n"
-
-
-def _chunk(kind: bytes, body: bytes) -> bytes:
-    return len(body).to_bytes(4, "big") + kind + body + zlib.crc32(kind + body).to_bytes(4, "big")
-
-
-def _text_chunk(key: str, value: str) -> bytes:
-    try:
-        return _chunk(b"tEXt", key.encode("latin-1") + b"\0" + value.encode("latin-1"))
-    except UnicodeEncodeError:  # international text goes into iTXt (UTF-8, uncompressed)
-        return _chunk(b"iTXt", key.encode("latin-1") + b"\0\0\0\0\0" + value.encode("utf-8"))
-
-
-def stamp_png(path: Path, meta: dict) -> None:
-    """Put ``meta`` into the text chunks of the PNG at ``path`` (replacing the same keys), leaving the
-    image data as it is.  Not a PNG: left alone."""
-    data = Path(path).read_bytes()
-    if not data.startswith(_PNG):
-        return
-    out, pos, keys, stamped = [_PNG], len(_PNG), {k.encode("latin-1") for k in meta}, False
-    while pos + 8 <= len(data):
-        n = int.from_bytes(data[pos : pos + 4], "big")
-        kind, end = data[pos + 4 : pos + 8], pos + 12 + n
-        if kind in (b"tEXt", b"iTXt", b"zTXt") and data[pos + 8 : end - 4].split(b"\0", 1)[0] in keys:
-            pos = end
-            continue
-        if kind in (b"IDAT", b"IEND") and not stamped:  # before the image data, where readers look first
-            out.extend(_text_chunk(k, v) for k, v in meta.items())
-            stamped = True
-        out.append(data[pos:end])
-        pos = end
-    Path(path).write_bytes(b"".join(out))
-
-
-def write_csv(path: Path, header, rows) -> None:
-    import csv
-
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        w.writerows(rows)
+# what the command tells while it runs
 
 
 def progress_bar(args, total=None, desc="", unit="run", leave=False):
