@@ -195,6 +195,9 @@ reproduction (their own ``pytestmark``), and files whose module fixture costs se
 report, a GIF, a search run)."""
 
 SLOW_TESTS = {
+    "test_population.py": {"test_a_population_equals_independent_single_searches",
+        "test_the_gradient_direction_climbs_the_hard_fraction",
+        "test_optimize_defaults_to_the_hybrid_within_its_evaluations"},
     "test_budgets.py": {"test_optimize_with_an_evaluation_budget_is_the_same_on_two_runs",
         "test_the_gradient_cap_does_not_count_compilation_and_the_bar_names_the_kept_step"},
     "test_cli.py": {"test_existing_results_are_kept_without_force",
