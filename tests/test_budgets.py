@@ -69,7 +69,7 @@ def test_library_budgets_are_checked():
 
 @pytest.mark.parametrize("args, message", [
     (["--method", "cmaes", "--steps", "5"], "--steps is the budget of --method gradient"),
-    (["--evaluations", "5"], "--evaluations is the budget of --method cmaes/random"),
+    (["--method", "gradient", "--evaluations", "5"], "--evaluations is the budget of --method hybrid/cmaes/random"),
     (["--method", "random", "--lr", "0.1"], "--lr applies to --method gradient"),
     (["--method", "cmaes", "--resume"], "--resume applies to --method gradient"),
     (["--rig", "default", "--method", "random"], "--method random does not apply with --rig"),

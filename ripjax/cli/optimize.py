@@ -134,14 +134,17 @@ def add_arguments(p) -> None:
     p.add_argument("--t-final", type=positive_float, default=5.0, metavar="S", help="horizon t_f in s (default 5)")
     add_params(p)
     add_u_max(p)
-    p.add_argument("--method", choices=("gradient", "cmaes", "random"), default=None, action=Given,
-                   help="gradient (default; Adam through the simulator), cmaes or random (scored candidates); "
-                        "with --rig: cmaes (default) or gradient")
+    p.add_argument("--method", choices=("hybrid", "gradient", "cmaes", "random"), default=None, action=Given,
+                   help="hybrid (default: 60 minibatch Adam steps through the simulator, then CMA-ES from the best; "
+                        "the gradient's own options --steps, --lr, --resume, --checkpoint-every, --eval-every "
+                        "select gradient), gradient (Adam alone), cmaes or random (scored candidates); with --rig: "
+                        "cmaes (default) or gradient")
     p.add_argument("--steps", type=integer(1), default=None, action=Given,
                    help="the budget of --method gradient: Adam steps (default 120, with --rig 60)")
     p.add_argument("--evaluations", type=integer(1), default=None, metavar="N", action=Given,
-                   help="the budget of --method cmaes/random: at most N scored candidates, the start included "
-                        "(default 97: the start and 12 generations of 8)")
+                   help="the budget of --method hybrid/cmaes/random: at most N scored candidates, the start included "
+                        "(default 97: the start and 12 generations of 8); for hybrid, evaluation equivalents "
+                        "(one = a rollout of every training state; a gradient rollout counts 4)")
     p.add_argument("--budget", type=positive_float, default=None, metavar="SECONDS", action=Given,
                    help="an optional wall-clock cap on top of --steps/--evaluations; the first step or "
                         "evaluation (compilation) is not counted (default: none)")
@@ -214,18 +217,23 @@ NOT_WITH_RIG = (("resume", "--resume"), ("checkpoint_every", "--checkpoint-every
                 ("objective", "--objective"), ("arm_limit", "--arm-limit"),
                 ("eval_every", "--eval-every"), ("seed", "--seed"))
 DEFAULT_STEPS, DEFAULT_RIG_STEPS, DEFAULT_EVALUATIONS = 120, 60, 97
+HYBRID = "hybrid"
+"""The default method on the ideal loop (issue 22; the comparison: results/search/gradient_vs_cma.md)."""
 POPSIZE = 8
 
 
 def resolve_budget(args, rig: bool) -> None:
     """``args.method`` and its one budget (``args.steps`` or ``args.evaluations``); the other is refused."""
     if args.method is None:
-        args.method = "cmaes" if rig else "gradient"
-    if rig and args.method == "random":
-        raise CLIError("--method random does not apply with --rig; give cmaes or gradient")
+        gradient_options = [o for o in ("steps", "lr", "checkpoint_every", "eval_every") if given(args, o)]
+        gradient_options += ["resume"] if getattr(args, "resume", False) else []
+        args.method = "cmaes" if rig else ("gradient" if gradient_options else HYBRID)
+    if rig and args.method in ("random", HYBRID):
+        raise CLIError(f"--method {args.method} does not apply with --rig; give cmaes or gradient")
     if args.method == "gradient":
         if given(args, "evaluations"):
-            raise CLIError("--evaluations is the budget of --method cmaes/random; --method gradient counts --steps")
+            raise CLIError("--evaluations is the budget of --method hybrid/cmaes/random; "
+                           "--method gradient counts --steps")
         if args.steps is None:
             args.steps = DEFAULT_RIG_STEPS if rig else DEFAULT_STEPS
     else:
@@ -284,7 +292,7 @@ def run(args) -> int:
     except BaseException:
         remove_empty(created)
         raise
-    budget_text = (f"{result['steps']} steps" if args.method == "gradient" else f"{result['evals']} evaluations")
+    budget_text = (f"{result['steps']} steps" if args.method == "gradient" else f"{result['evals']:.0f} evaluations")
     warn_not_improved(result, settings.init, budget_text)
     if not args.quiet:
         m = result.get("measures", {})
@@ -307,6 +315,9 @@ def _chosen_text(result: dict, objective: str) -> str:
     """Which iterate the result is and by which score (the progress bar shows the same)."""
     if "best_step" in result:
         where = f"step {result['best_step']} of {result['steps']}"
+    elif "gradient_share" in result:
+        where = (f"the best of {result['gradient_steps']} gradient steps then CMA-ES, {result['evals']:.0f} "
+                 f"evaluation equivalents (the gradient phase reached {result['gradient_train_hard']:.3f})")
     else:
         where = f"the best of {result['evals']} evaluations"
     return (f"{where}, by training {objective} {result['train_hard']:.3f} (start "
@@ -352,9 +363,11 @@ def _locked_run(args, settings, out: Path, ckpt: Path) -> dict:
 
 
 def _locked_baseline(args, settings, out: Path) -> dict:
-    """``--method cmaes|random`` on the ideal loop: ripjax.search.baselines.run_baseline, no checkpoint."""
+    """``--method hybrid|cmaes|random`` on the ideal loop: ripjax.search.hybrid.run_hybrid or
+    ripjax.search.baselines.run_baseline, no checkpoint."""
     from ..search.baselines import run_baseline
     from ..search.checkpoint import write_json_atomic
+    from ..search.hybrid import run_hybrid
     from .output import command_line, precision
 
     with FileLock(Path(f"{out}.lock"), out):
@@ -366,8 +379,13 @@ def _locked_baseline(args, settings, out: Path) -> dict:
                   f"objective {settings.objective}; each line: the best training {settings.objective} so far "
                   f"(the result is chosen by it) and that set's validation {settings.objective}", file=sys.stderr)
         try:
-            result = run_baseline(args.method, settings, args.budget, evaluations=args.evaluations,
-                                  popsize=POPSIZE, progress=enabled(args))
+            if args.method == HYBRID:
+                with as_input_error():
+                    result = run_hybrid(settings, evaluations=args.evaluations, budget_s=args.budget,
+                                        progress=enabled(args))
+            else:
+                result = run_baseline(args.method, settings, args.budget, evaluations=args.evaluations,
+                                      popsize=POPSIZE, progress=enabled(args))
         except KeyboardInterrupt:
             raise CLIInterrupt(f"interrupted; nothing was written to {out}") from None
         result = json_safe({**result, "settings": settings.to_dict(), "complete": True,

@@ -1,5 +1,8 @@
-"""The designer's "Optimise from here": the library's gradient search, on the one search driver
-(:func:`ripjax.search.driver.run_gradient`), from the page's poles, in its own thread.
+"""The designer's "Optimise from here": the library's hybrid search (issue 22; ``ripjax optimize``'s
+default) on the one search driver, from the page's poles, in its own thread: Adam steps through the
+simulator (:func:`ripjax.search.driver.run_gradient`) for at most ``GRADIENT_STEPS`` steps or half the
+seconds, then CMA-ES from the best set (:func:`ripjax.search.driver.run_zeroth_order`, ``sigma`` 0.15)
+for the rest.
 
 The problem is the ideal search's (:class:`ripjax.search.gradient.IdealProblem`, the engine's settings)
 scored as the page shows a set: the iterate's poles rounded to 1e-3 and clipped to the design box, by
@@ -20,8 +23,10 @@ from ..poles import clip_to_box
 from . import _compute as cp
 from .engine import Engine
 
-__all__ = ["Optimiser"]
+__all__ = ["Optimiser", "GRADIENT_STEPS"]
 
+GRADIENT_STEPS = 60
+"""The gradient phase's most steps (then CMA-ES, as :mod:`ripjax.search.hybrid`)."""
 
 
 class Optimiser:
@@ -109,14 +114,37 @@ class Optimiser:
                             best_poles=best_p, best_caught=step.state.best["train_hard"])
                 progress(dict(info))
 
-            cp.run_gradient(problem, opt, state, progress=report,
-                            should_stop=lambda: self._stop.is_set() or time.perf_counter() - t0 >= seconds)
+            state, _ = cp.run_gradient(problem, opt, state, progress=report, steps=GRADIENT_STEPS,
+                                       should_stop=lambda: self._stop.is_set()
+                                       or time.perf_counter() - t0 >= 0.5 * seconds)
+            if not self._stop.is_set() and time.perf_counter() - t0 < seconds:
+                info["phase"] = "optimising (CMA-ES from the gradient's best)"
+                self._cma_phase(problem, state.best, t0, seconds, info, progress)
             info["phase"] = "stopped" if self._stop.is_set() else "finished"
         except Exception as exc:  # noqa: BLE001 - reported on the page
             info["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
             info["phase"] = "failed"
         info["done"] = True
         progress(dict(info))
+
+
+    def _cma_phase(self, problem, best, t0, seconds, info, progress):
+        from ..search.driver import CMASampler, ZerothState, run_zeroth_order
+
+        theta = np.asarray(best["theta"], float)
+        start = ZerothState.start(theta, (best["train_hard"], {}), 0.0)
+        step0 = info["step"]
+
+        def report(st):
+            if st.score > info["best_caught"]:
+                p = st.extras["poles"]
+                info.update(best_poles=p, best_caught=st.score, poles=p, numbers=st.extras["numbers"])
+            info.update(step=step0 + st.generation, elapsed=time.perf_counter() - t0)
+            progress(dict(info))
+            return {}
+
+        run_zeroth_order(problem, CMASampler(theta, 0.15, 8, 1), start, record=report,
+                         should_stop=lambda: self._stop.is_set() or time.perf_counter() - t0 >= seconds)
 
 
 class _DesignProblem(cp.IdealProblem):

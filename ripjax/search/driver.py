@@ -265,13 +265,15 @@ class ZerothState(NamedTuple):
 def run_zeroth_order(problem: ZerothOrderProblem, sampler: Sampler, state: ZerothState, *,
                      evaluations: int | None = None, budget_s: float | None = None, record_every: int = 1,
                      record: Callable[[ZerothState], dict] | None = None,
-                     progress: Callable[[ZerothState], None] | None = None):
+                     progress: Callable[[ZerothState], None] | None = None,
+                     should_stop: Callable[[], bool] | None = None):
     """Whole generations of ``sampler`` scored by ``problem.score``; returns ``(state, stopped_by)``.
 
     Stops before a generation that would take the count past ``evaluations`` (``"evaluations"``) or once
     the generations' timed seconds reach ``budget_s`` (``"budget_s"``; the start's evaluation, which
-    compiles, is not counted).  ``record(state)`` is appended to the history every ``record_every``
-    generations and after the last one (outside the timed budget), then ``progress(state)`` is called.
+    compiles, is not counted), or when ``should_stop()`` says so before a generation (``"stopped"``).
+    ``record(state)`` is appended to the history every ``record_every`` generations and after the last
+    one (outside the timed budget), then ``progress(state)`` is called.
     """
     capped = 0.0
 
@@ -280,6 +282,8 @@ def run_zeroth_order(problem: ZerothOrderProblem, sampler: Sampler, state: Zerot
             return "evaluations"
         if budget_s is not None and capped >= budget_s:
             return "budget_s"
+        if should_stop is not None and should_stop():
+            return "stopped"
         return None
 
     while (stopped_by := why_stop(state.evals)) is None:

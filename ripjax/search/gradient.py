@@ -21,6 +21,7 @@ checkpoint made with different settings.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import sys
@@ -49,7 +50,8 @@ from .space import DEFAULT_BOX, DesignBox, poles_to_theta, theta_to_coefficients
 from .surrogate import SurrogateConfig, surrogate_batch
 
 __all__ = ["SearchSettings", "run_search", "gain_from_theta", "initial_theta", "normalise_init", "checkpoint_path",
-           "make_value_and_grad", "robust_mean_gradient", "hard_scores", "hard_objective", "INITS", "OBJECTIVES"]
+           "make_value_and_grad", "surrogate_jacobian", "robust_mean_gradient", "hard_scores", "hard_objective",
+           "INITS", "OBJECTIVES"]
 
 INITS = ("C1", "C2", "random")
 """Named starts; ``init`` may also be a pole string inside the design box."""
@@ -214,12 +216,11 @@ def robust_mean_gradient(J, quantile):
     return jnp.mean(J * jnp.minimum(1.0, cap / norm)[:, None], axis=0)
 
 
-def make_value_and_grad(settings: SearchSettings, X):
-    """``f(theta, tau, width, softness) -> (grad, (surrogate, train_hard))``: jitted forward-mode derivative
-    of the surrogate fraction of ``settings.objective`` (``train_hard``: the share that never reached
-    the surrogate's fall angle, a by-product of the same rollouts).  With
-    ``settings.grad_clip_quantile`` the per-start gradients are clipped first
-    (:func:`robust_mean_gradient`); with ``None`` it is the exact gradient of the surrogate."""
+def surrogate_jacobian(settings: SearchSettings):
+    """``g(theta, tau, width, softness, X) -> (J (N, 4), (surrogate, train_hard))``, not jitted: the per-start
+    forward-mode derivatives of the smooth indicator of ``settings.objective`` over the states ``X``
+    (the building block of :func:`make_value_and_grad` and of the population search, which vmaps it
+    over its members, :mod:`ripjax.search.population`)."""
     s, cfg = settings, settings.surrogate
     lin = linearize(s.params)
     n_steps = _checks.n_steps(s.t_final, s.dt)
@@ -232,7 +233,26 @@ def make_value_and_grad(settings: SearchSettings, X):
                                              objective=s.objective, settle=s.settle, arm_limit=s.arm_limit)
         return p, (sur, hard)
 
-    jac = jax.jacfwd(per_start, has_aux=True)
+    return jax.jacfwd(per_start, has_aux=True)
+
+
+def make_value_and_grad(settings: SearchSettings, X):
+    """``f(theta, tau, width, softness) -> (grad, (surrogate, train_hard))``: jitted forward-mode derivative
+    of the surrogate fraction of ``settings.objective`` (``train_hard``: the share that never reached
+    the surrogate's fall angle, a by-product of the same rollouts).  With
+    ``settings.grad_clip_quantile`` the per-start gradients are clipped first
+    (:func:`robust_mean_gradient`); with ``None`` it is the exact gradient of the surrogate."""
+    f = _jitted_value_and_grad(settings, jnp.result_type(float))
+    return lambda theta, tau, width, softness: f(theta, tau, width, softness, X)
+
+
+@functools.lru_cache(maxsize=16)
+def _jitted_value_and_grad(s: SearchSettings, dtype):
+    """The jitted kernel of :func:`make_value_and_grad`, one per settings and precision: a second search
+    with the same settings (a resume, the designer's next "optimise from here", the suite's runs) reuses
+    its trace and compiled program instead of tracing the derivative of the batched scan again (about
+    5 s of Python per search, measured with cProfile on ``ripjax optimize``)."""
+    jac = surrogate_jacobian(s)
 
     @jax.jit
     def f(theta, tau, width, softness, X):
@@ -242,7 +262,7 @@ def make_value_and_grad(settings: SearchSettings, X):
         J, aux = jac(theta, tau, width, softness, X)
         return robust_mean_gradient(J, s.grad_clip_quantile), aux
 
-    return lambda theta, tau, width, softness: f(theta, tau, width, softness, X)
+    return f
 
 
 def hard_scores(K, X, s: SearchSettings) -> dict:

@@ -1,0 +1,265 @@
+"""A population of gradient searches in one compiled call, the losers pruned (issue 22).
+
+Why: on the caught objective one gradient search stops in a local optimum of the surrogate, not at a
+biased copy of the hard optimum.  Measured (float32, 1024 training states, the ideal loop): at the end of
+the single Adam search from C2 (held-out caught 0.775) the surrogate at its final temperatures is 0.774
+and its gradient is ~1e-4; at CMA-ES's result (0.805) the same surrogate is *higher*, 0.799, with a
+gradient of ~0.07.  So the surrogate ranks the two designs as the hard fraction does; what one search
+lacks is a way out of its basin.
+
+The search: ``P`` members ``theta_i`` (member 0 at the start, the others drawn around it,
+``theta_0 + spread * N(0, I)``), each an Adam ascent on the surrogate of
+:func:`ripjax.search.gradient.surrogate_jacobian` with its own temperatures (the schedule's, times
+``temperature_scales[i % len]``) and its own minibatch of ``batch`` training states per step (drawn
+without replacement, seeded by ``(seed, member id, step)``).  The ``P`` derivatives are one
+``jax.vmap`` of the single-member derivative, so one step of ``P`` members on ``batch`` states costs one
+compiled call over ``P * batch`` rollouts (the cost of one single search on that many states).  Adam
+is elementwise, so Adam on the ``(P, 4)`` array is ``P`` independent Adams: with pruning off the
+population equals ``P`` independent single searches (tested).
+
+Every ``score_every`` steps each member's *hard* training fraction (all training states, the true
+clipped loop) is measured; the best scored iterate is the result (ties keep the earlier), so, as for
+every search here, nothing is chosen on validation data.  Then the worst ``prune`` share of the members
+is replaced by copies of the best (their ``theta`` and Adam moments; a copy keeps its slot's
+temperatures and minibatch stream, so it does not retrace its parent's path).
+
+Budget: ``steps`` population steps (deterministic); ``budget_s`` an optional wall-clock cap that does not
+count the first step (which compiles).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .._checks import positive_float
+from ..errors import InputError
+from .gradient import IdealProblem, SearchSettings, initial_theta, robust_mean_gradient, surrogate_jacobian
+from .space import theta_to_poles
+
+__all__ = ["PopulationConfig", "DEFAULT_POPULATION", "member_batches", "population_value_and_grad", "run_members",
+           "run_population"]
+
+
+def _whole(name, v, lo):
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
+        raise InputError(f"{name} must be a whole number >= {lo}, got {v!r}")
+
+
+@dataclass(frozen=True)
+class PopulationConfig:
+    """The population: ``members`` searches, ``batch`` training states per member and step, starts drawn
+    with ``spread`` (theta units) around the start, temperatures scaled by ``temperature_scales`` (cycled
+    over the members), hard scores every ``score_every`` steps after which the worst ``prune`` share
+    is replaced by copies of the best, and the ``seed`` of the starts and minibatches."""
+
+    members: int = 8
+    batch: int = 128
+    spread: float = 0.5
+    temperature_scales: tuple = (1.0,)
+    score_every: int = 5
+    prune: float = 0.5
+    seed: int = 0
+
+    def __post_init__(self):
+        _whole("members", self.members, 1)
+        _whole("batch", self.batch, 1)
+        _whole("score_every", self.score_every, 1)
+        _whole("seed", self.seed, 0)
+        if not (isinstance(self.spread, int | float) and np.isfinite(self.spread) and self.spread >= 0):
+            raise InputError(f"spread must be a number >= 0, got {self.spread!r}")
+        if not (isinstance(self.prune, int | float) and 0.0 <= self.prune < 1.0):
+            raise InputError(f"prune must be in [0, 1), got {self.prune!r}")
+        scales = tuple(self.temperature_scales)
+        if not scales:
+            raise InputError("temperature_scales needs at least one value")
+        object.__setattr__(self, "temperature_scales",
+                           tuple(positive_float("temperature_scales", v) for v in scales))
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["temperature_scales"] = list(self.temperature_scales)
+        return d
+
+
+DEFAULT_POPULATION = PopulationConfig()
+
+
+def member_batches(n_train: int, batch: int, seed: int, ids, step: int) -> np.ndarray:
+    """``(len(ids), min(batch, n_train))`` indices of the training states member ``ids[i]`` uses at
+    ``step``: all of them (in order) when ``batch >= n_train``, else a draw without replacement seeded
+    by ``(seed, id, step)`` (so a member's stream does not depend on the others)."""
+    if batch >= n_train:
+        return np.tile(np.arange(n_train), (len(ids), 1))
+    return np.stack([np.random.default_rng([seed, int(i), int(step)]).choice(n_train, batch, replace=False)
+                     for i in ids])
+
+
+def population_value_and_grad(settings: SearchSettings):
+    """``f(thetas (P, 4), temps (P, 3), idx (P, B), X (N, 4)) -> (grads (P, 4), surrogates (P,))``, jitted:
+    :func:`ripjax.search.gradient.make_value_and_grad`'s clipped forward-mode gradient, vmapped over the
+    members, member ``i`` on the states ``X[idx[i]]`` with its ``(tau, width, softness)``."""
+    jac = surrogate_jacobian(settings)
+    q = settings.grad_clip_quantile
+
+    def one(theta, temps, idx, X):
+        J, (sur, _) = jac(theta, temps[0], temps[1], temps[2], X[idx])
+        return robust_mean_gradient(J, q), sur
+
+    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, None)))
+
+
+def _copy_rows(tree, src, dst):
+    """Rows ``dst`` of every (P, ...) leaf of ``tree`` replaced by rows ``src`` (scalars kept)."""
+    def f(a):
+        a = jnp.asarray(a)
+        return a.at[dst].set(a[src]) if a.ndim >= 1 else a
+
+    return jax.tree_util.tree_map(f, tree)
+
+
+def run_members(problem: IdealProblem, starts, config: PopulationConfig, steps: int, *, ids=None, vg=None,
+                budget_s: float | None = None, record: Callable[[dict], None] | None = None,
+                t_start: float | None = None) -> dict:
+    """The population loop from the members' ``starts`` (P, 4); ``ids`` name their minibatch streams
+    (default ``0..P-1``).  Returns ``{"best": {"step", "member", "train_hard", "theta"}, "thetas" (final),
+    "steps", "stopped_by", "wall_s", "scores" (the last scoring's, per member), "history"}``.
+
+    ``record(entry)`` is called after each scoring with ``{"step", "wall_s", "scores", "best_train_hard",
+    "best_theta"}``; its own time is not counted (the caller may measure validation data in it).
+    ``t_start``: the ``perf_counter`` the wall-clock counts from (default: now)."""
+    s = problem.settings
+    t_start = time.perf_counter() if t_start is None else t_start
+    thetas = jnp.asarray(np.atleast_2d(np.asarray(starts, float)), problem.dtype)
+    P = thetas.shape[0]
+    ids = np.arange(P) if ids is None else np.asarray(ids)
+    scales = np.asarray([config.temperature_scales[int(i) % len(config.temperature_scales)] for i in ids])
+    vg = population_value_and_grad(s) if vg is None else vg
+    opt = optax.adam(s.lr)
+    opt_state = opt.init(thetas)
+    n_train = int(problem.X.shape[0])
+    excluded = 0.0  # seconds spent in record (not the search's)
+    best, history, scores, stopped_by, capped = None, [], None, "steps", 0.0
+
+    def score_all(k):
+        nonlocal best, thetas, opt_state, scores, excluded
+        th = np.asarray(thetas, np.float64)
+        scores = np.array([problem.train_score(t) for t in th])
+        i = int(np.argmax(scores))  # the first of the best
+        if best is None or scores[i] > best["train_hard"]:
+            best = {"step": k, "member": int(ids[i]), "train_hard": float(scores[i]), "theta": th[i].tolist()}
+        n_rep = int(config.prune * P)
+        if n_rep:
+            order = np.argsort(-scores, kind="stable")
+            src, dst = order[:n_rep], order[P - n_rep:][::-1]  # best -> worst
+            thetas = _copy_rows(thetas, src, dst)
+            opt_state = _copy_rows(opt_state, src, dst)
+        wall = time.perf_counter() - t_start - excluded
+        entry = {"step": k, "wall_s": wall, "scores": scores.tolist(), "best_train_hard": best["train_hard"],
+                 "best_theta": best["theta"]}
+        t0 = time.perf_counter()
+        if record is not None:
+            record(entry)
+        history.append(entry)
+        excluded += time.perf_counter() - t0
+
+    score_all(0)
+    for k in range(steps):
+        if budget_s is not None and capped >= budget_s:
+            stopped_by = "budget_s"
+            break
+        t0 = time.perf_counter()
+        f = min(1.0, k / max(1, steps - 1))
+        base = np.asarray(s.schedule(int(round(f * (s.steps - 1)))), float)
+        temps = jnp.asarray(base[None, :] * scales[:, None], problem.dtype)
+        idx = jnp.asarray(member_batches(n_train, config.batch, config.seed, ids, k))
+        grads, _ = vg(thetas, temps, idx, problem.X)
+        grads = jnp.where(jnp.isfinite(grads), grads, 0.0)
+        updates, opt_state = opt.update(-grads, opt_state, thetas)  # ascent
+        thetas = optax.apply_updates(thetas, updates)
+        jax.block_until_ready(thetas)
+        if (k + 1) % config.score_every == 0 or k == steps - 1:
+            score_all(k + 1)
+        if k:  # the first step compiles: not counted against budget_s
+            capped += time.perf_counter() - t0
+    else:
+        k = steps
+    done = k if stopped_by == "budget_s" else steps
+    if stopped_by == "budget_s" and history[-1]["step"] != done:
+        score_all(done)
+    return {"best": best, "thetas": np.asarray(thetas, np.float64).tolist(), "steps": done, "stopped_by": stopped_by,
+            "wall_s": time.perf_counter() - t_start - excluded, "scores": scores.tolist(), "history": history}
+
+
+def member_starts(theta0, config: PopulationConfig) -> np.ndarray:
+    """Member 0 at ``theta0``; the others at ``theta0 + spread * N(0, I)`` (seeded by ``config.seed``)."""
+    theta0 = np.asarray(theta0, float).reshape(4)
+    rng = np.random.default_rng([config.seed, 7])
+    noise = rng.normal(size=(config.members, 4)) * config.spread
+    noise[0] = 0.0
+    return theta0[None, :] + noise
+
+
+def run_population(settings: SearchSettings, config: PopulationConfig = DEFAULT_POPULATION, *,
+                   budget_s: float | None = None, final_measures: bool = True, progress: bool = False,
+                   validate_every: int | None = None) -> dict:
+    """The population search on the ideal loop for ``settings.steps`` steps; the result dict (the keys of
+    :func:`ripjax.search.gradient.run_search`'s result, ``"method": "population gradient"``, the
+    ``population`` config and per-scoring ``history``).  ``validate_every``: the best iterate's
+    validation fraction is recorded at every that-many-th scoring (outside the timed seconds)."""
+    if budget_s is not None:
+        budget_s = positive_float("budget_s", budget_s)
+    if not isinstance(config, PopulationConfig):
+        raise InputError(f"config must be a PopulationConfig, got {type(config).__name__}")
+    s = settings
+    t_start = time.perf_counter()
+    problem = IdealProblem(s, validate=False)
+    theta0 = initial_theta(s.init, s.seed, s.box, score=problem.train_score)
+    starts = member_starts(theta0, config)
+    if progress:
+        print(f"optimize: population of {config.members} gradient searches x {min(config.batch, s.n_train)} "
+              f"states a step, {s.steps} steps from {s.init} (compiles first)", file=sys.stderr, flush=True)
+    n_scored = [0]
+
+    def record(entry):
+        n_scored[0] += 1
+        if validate_every is not None and (n_scored[0] - 1) % validate_every == 0:
+            entry["validation"] = problem.validation_scores(entry["best_theta"])["validation"]
+        if progress:
+            print(f"  step {entry['step']}/{s.steps} ({entry['wall_s']:.0f} s): best train {s.objective} "
+                  f"{entry['best_train_hard']:.4f}, members {min(entry['scores']):.3f}..{max(entry['scores']):.3f}",
+                  file=sys.stderr, flush=True)
+
+    run = run_members(problem, starts, config, s.steps, budget_s=budget_s, record=record, t_start=t_start)
+    best = run["best"]
+    theta_best = np.asarray(best["theta"])
+    K = problem.gain(theta_best)
+    result = {
+        "method": "population gradient (Adam, forward mode, vmapped members, pruned)",
+        "settings": s.to_dict(), "population": config.to_dict(), "steps": run["steps"], "steps_requested": s.steps,
+        "complete": True, "stopped_by": run["stopped_by"], "budget_s": budget_s, "wall_s": run["wall_s"],
+        "best_step": best["step"], "best_member": best["member"],
+        "chosen_by": f"training {s.objective} (hard fraction of the {s.n_train} training states)",
+        "improved": bool(best["step"] > 0 or best["member"] != 0), "start_train_hard": run["history"][0]["scores"][0],
+        "theta": best["theta"],
+        "poles": [[float(p.real), float(p.imag)] for p in theta_to_poles(theta_best, s.box)],
+        "K": np.asarray(K, dtype=float).tolist(), "u_max": s.u_max, "objective": s.objective,
+        "train_hard": best["train_hard"], "history": run["history"],
+        "evaluations": {"member_steps": run["steps"] * config.members,
+                        "hard_scores": len(run["history"]) * config.members,
+                        "rollouts": run["steps"] * config.members * min(config.batch, s.n_train)
+                        + len(run["history"]) * config.members * s.n_train},
+    }
+    if final_measures:
+        if progress:
+            print(f"optimize: measuring the result on {s.n_validation} validation states, reaches and settling",
+                  file=sys.stderr, flush=True)
+        result["measures"] = problem.measures(K)
+    return result
