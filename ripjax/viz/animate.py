@@ -19,7 +19,9 @@ with matplotlib's PillowWriter, one frame per ``1/fps`` s of simulated time (rea
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -71,10 +73,10 @@ def render_animation(
     *,
     params: Params = PAPER_PARAMS,
     fps: float = 25.0,
-    u_max=None,
+    u_max: float | None = None,
     title: str = "",
     dpi: int = 80,
-    progress=None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Write a GIF of the trajectories ``runs`` (``{label: (x (T, 4), u (T,))}``) on the time grid ``t``.
 
@@ -93,68 +95,123 @@ def render_animation(
         The path written.
     """
     from matplotlib.animation import PillowWriter
-    from matplotlib.patches import Circle, Rectangle
 
     from .style import controller_color, new_figure
 
     t = np.asarray(t, dtype=float)
     data = _check_runs(t, runs)
     frames = frame_indices(t, fps)
-    r, rod = float(params.r), 2.0 * float(params.L)
     ncol = len(data)
-    labels = list(data)
-    colors = {n: controller_color(n, i) for i, n in enumerate(labels)}
+    colors = {n: controller_color(n, i) for i, n in enumerate(data)}
+    fallen_at = fall_times(t, data)
+    scene = _Scene(t, data, float(params.r), 2.0 * float(params.L), fallen_at,
+                   {n: None if v is None else int(np.argmax(t >= v)) for n, v in fallen_at.items()})
 
     fig = new_figure((5.0 * ncol, 6.4), layout=None)
     gs = fig.add_gridspec(3, 2 * ncol, height_ratios=[1.6, 0.62, 0.62], hspace=0.38, wspace=0.08,
                           left=0.09, right=0.98, top=0.86, bottom=0.08)
-    reach = (r + rod) * 1.04
-    fallen_at = fall_times(t, data)
-    fell_index = {n: None if v is None else int(np.argmax(t >= v)) for n, v in fallen_at.items()}
-    artists = {}
-    for col, name in enumerate(labels):
-        x, u = data[name]
-        c = colors[name]
-        top = fig.add_subplot(gs[0, 2 * col])
-        top.set_aspect("equal")
-        top.set_xlim(-reach, reach)
-        top.set_ylim(-reach, reach)
-        top.add_patch(Circle((0, 0), r, fill=False, ls="--", lw=0.8, color="0.6"))
-        top.add_patch(Circle((0, 0), 0.03, color="0.35", zorder=6))
-        a0 = x[0, 0]
-        top.plot([-r * math.sin(a0)], [r * math.cos(a0)], "o", color="tab:red", ms=7, zorder=5)
-        top.set_title("top view (cf. Fig. 8)", fontsize=8)
-        top.set_xticks([])
-        top.set_yticks([])
-        (arm,) = top.plot([], [], "-", color=c, lw=4, solid_capstyle="round", zorder=3)
-        (shadow,) = top.plot([], [], "-", color="tab:orange", lw=2.5, alpha=0.9, zorder=4)
-        top.set_xlabel("orange: the pendulum's shadow", fontsize=8, color="0.35")
+    artists = _controller_columns(fig, gs, scene, colors)
+    angle_ax, volt_ax = _trace_axes(fig, gs, scene, u_max)
+    traces = _trace_lines(angle_ax, volt_ax, colors)
+    cursors = [a.axvline(0, color="0.3", lw=0.8) for a in (angle_ax, volt_ax)]
+    head = fig.suptitle("", fontsize=11, family="monospace")
 
-        side = fig.add_subplot(gs[0, 2 * col + 1])
-        side.set_aspect("equal")
-        lim = rod * 1.15
-        side.set_xlim(-lim, lim)
-        side.set_ylim(-lim, lim)
-        side.axvline(0, color="0.6", ls="--", lw=0.8)
-        side.text(-0.012, -lim * 0.95, "upright ↑", fontsize=8, color="0.5", va="bottom", ha="right")
-        side.axhline(0, color="0.85", lw=0.6)
-        side.add_patch(Rectangle((-0.035, -0.02), 0.07, 0.04, color="0.35", zorder=6))
-        p0 = x[0, 1]
-        side.plot([rod * math.sin(p0)], [rod * math.cos(p0)], "o", color="tab:red", ms=7, zorder=5)
-        side.set_title("side view, from the motor (cf. Fig. 10)", fontsize=8)
-        side.set_xticks([])
-        side.set_yticks([])
-        (pend,) = side.plot([], [], "-", color=c, lw=3.5, solid_capstyle="round", zorder=3)
-        (bob,) = side.plot([], [], "o", color=c, ms=9, zorder=4)
-        status = side.set_xlabel("", fontsize=8)
+    path = Path(path)
+    writer = PillowWriter(fps=fps)
+    with writer.saving(fig, str(path), dpi):
+        for k in range(len(frames)):  # one draw per frame (FuncAnimation would draw twice)
+            i = int(frames[k])
+            _draw_frame(scene, i, artists, traces)
+            for cur in cursors:
+                cur.set_xdata([t[i], t[i]])
+            head.set_text(f"{title}   t = {t[i]:4.2f} s" if title else f"t = {t[i]:4.2f} s")
+            if progress is not None:
+                progress(k + 1, len(frames))
+            writer.grab_frame()
+    return path
+
+
+class _Scene(NamedTuple):
+    """What every step of the drawing reads: the runs on their grid, the lengths drawn (arm ``r``,
+    pendulum ``rod`` = 2L) and each run's fall (time and grid index, ``None`` where it held)."""
+
+    t: np.ndarray
+    data: dict
+    r: float
+    rod: float
+    fallen_at: dict
+    fell_index: dict
+
+
+def _top_view(fig, cell, x0, color, scene: _Scene):
+    """The top view (Fig. 8): the arm's circle, the hub, the arm tip's start; returns (axes, arm, shadow)."""
+    from matplotlib.patches import Circle
+
+    r, reach = scene.r, (scene.r + scene.rod) * 1.04
+    top = fig.add_subplot(cell)
+    top.set_aspect("equal")
+    top.set_xlim(-reach, reach)
+    top.set_ylim(-reach, reach)
+    top.add_patch(Circle((0, 0), r, fill=False, ls="--", lw=0.8, color="0.6"))
+    top.add_patch(Circle((0, 0), 0.03, color="0.35", zorder=6))
+    a0 = x0[0]
+    top.plot([-r * math.sin(a0)], [r * math.cos(a0)], "o", color="tab:red", ms=7, zorder=5)
+    top.set_title("top view (cf. Fig. 8)", fontsize=8)
+    top.set_xticks([])
+    top.set_yticks([])
+    (arm,) = top.plot([], [], "-", color=color, lw=4, solid_capstyle="round", zorder=3)
+    (shadow,) = top.plot([], [], "-", color="tab:orange", lw=2.5, alpha=0.9, zorder=4)
+    top.set_xlabel("orange: the pendulum's shadow", fontsize=8, color="0.35")
+    return top, arm, shadow
+
+
+def _side_view(fig, cell, x0, color, scene: _Scene):
+    """The side view from the motor (Fig. 10): the upright, the pendulum tip's start; returns
+    (axes, pendulum, bob, status label)."""
+    from matplotlib.patches import Rectangle
+
+    rod = scene.rod
+    side = fig.add_subplot(cell)
+    side.set_aspect("equal")
+    lim = rod * 1.15
+    side.set_xlim(-lim, lim)
+    side.set_ylim(-lim, lim)
+    side.axvline(0, color="0.6", ls="--", lw=0.8)
+    side.text(-0.012, -lim * 0.95, "upright ↑", fontsize=8, color="0.5", va="bottom", ha="right")
+    side.axhline(0, color="0.85", lw=0.6)
+    side.add_patch(Rectangle((-0.035, -0.02), 0.07, 0.04, color="0.35", zorder=6))
+    p0 = x0[1]
+    side.plot([rod * math.sin(p0)], [rod * math.cos(p0)], "o", color="tab:red", ms=7, zorder=5)
+    side.set_title("side view, from the motor (cf. Fig. 10)", fontsize=8)
+    side.set_xticks([])
+    side.set_yticks([])
+    (pend,) = side.plot([], [], "-", color=color, lw=3.5, solid_capstyle="round", zorder=3)
+    (bob,) = side.plot([], [], "o", color=color, ms=9, zorder=4)
+    status = side.set_xlabel("", fontsize=8)
+    return side, pend, bob, status
+
+
+def _controller_columns(fig, gs, scene: _Scene, colors: dict) -> dict:
+    """One column per controller (top and side view under its name); ``{name: artists to move}``."""
+    artists = {}
+    for col, name in enumerate(scene.data):
+        x, _ = scene.data[name]
+        c = colors[name]
+        top, arm, shadow = _top_view(fig, gs[0, 2 * col], x[0], c, scene)
+        side, pend, bob, status = _side_view(fig, gs[0, 2 * col + 1], x[0], c, scene)
         box_l, box_r = top.get_position(), side.get_position()
         fig.text((box_l.x0 + box_r.x1) / 2, 0.905, name, ha="center", va="bottom", fontsize=11,
                  color=c, fontweight="bold")
         artists[name] = dict(arm=arm, shadow=shadow, pend=pend, bob=bob, status=status)
+    return artists
 
+
+def _trace_axes(fig, gs, scene: _Scene, u_max):
+    """The shared traces' axes below the columns, x2(t) and u(t), scaled by what happens while the
+    pendulum is up (after a fall the unsaturated voltage runs away); returns (angle axes, voltage axes)."""
+    t, data, fell_index = scene.t, scene.data, scene.fell_index
     angle_ax = fig.add_subplot(gs[1, :])
     volt_ax = fig.add_subplot(gs[2, :], sharex=angle_ax)
-    # Scales from what happens while the pendulum is up: after a fall the unsaturated voltage runs away.
     held = [d[0][: (fell_index[n] or t.size) + 1] for n, d in data.items()]
     u_held = np.concatenate([d[1][: (fell_index[n] or t.size) + 1] for n, d in data.items()])
     x2_held = np.concatenate([h[:, 1] for h in held])
@@ -187,58 +244,52 @@ def render_animation(
         a.grid(True, alpha=0.3)
         a.tick_params(labelsize=8)
     angle_ax.tick_params(labelbottom=False)
+    return angle_ax, volt_ax
+
+
+def _trace_lines(angle_ax, volt_ax, colors: dict) -> dict:
+    """``{name: (angle, voltage, angle after the fall, voltage after the fall)}`` lines, empty at first."""
     traces = {}
-    for name in labels:
-        (la,) = angle_ax.plot([], [], color=colors[name], lw=1.4, label=name)
-        (lu,) = volt_ax.plot([], [], color=colors[name], lw=1.4, label=name)
-        (fa,) = angle_ax.plot([], [], color=colors[name], lw=1.0, alpha=0.3)  # after the fall: faded
-        (fu,) = volt_ax.plot([], [], color=colors[name], lw=1.0, alpha=0.3)
+    for name, c in colors.items():
+        (la,) = angle_ax.plot([], [], color=c, lw=1.4, label=name)
+        (lu,) = volt_ax.plot([], [], color=c, lw=1.4, label=name)
+        (fa,) = angle_ax.plot([], [], color=c, lw=1.0, alpha=0.3)  # after the fall: faded
+        (fu,) = volt_ax.plot([], [], color=c, lw=1.0, alpha=0.3)
         traces[name] = (la, lu, fa, fu)
-    angle_ax.legend(fontsize=8, loc="upper left", ncol=len(labels))
-    cursors = [a.axvline(0, color="0.3", lw=0.8) for a in (angle_ax, volt_ax)]
-    head = fig.suptitle("", fontsize=11, family="monospace")
+    angle_ax.legend(fontsize=8, loc="upper left", ncol=len(colors))
+    return traces
 
-    def update(k):
-        i = int(frames[k])
-        for name in labels:
-            x, u = data[name]
-            a1, a2 = x[i, 0], x[i, 1]
-            tip = np.array([-r * math.sin(a1), r * math.cos(a1)])
-            # a positive x2 leans the pendulum towards decreasing x1 (the arm accelerates towards increasing
-            # x1 under it: A[3, 2] > 0), which is to the right when seen from the motor (the side view)
-            across = np.array([math.cos(a1), math.sin(a1)])
-            sh = tip + rod * math.sin(a2) * across
-            art = artists[name]
-            art["arm"].set_data([0, tip[0]], [0, tip[1]])
-            art["shadow"].set_data([tip[0], sh[0]], [tip[1], sh[1]])
-            px, py = rod * math.sin(a2), rod * math.cos(a2)
-            art["pend"].set_data([0, px], [0, py])
-            art["bob"].set_data([px], [py])
-            if fallen_at[name] is not None and t[i] >= fallen_at[name]:
-                art["status"].set_text(f"fell at t = {fallen_at[name]:.2f} s")
-                art["status"].set_color(FAIL_COLOR)
-            else:
-                art["status"].set_text(f"x2 = {round(a2, 3) + 0.0:+.3f} rad    u = {round(u[i], 2) + 0.0:+6.2f} V")
-                art["status"].set_color("0.15")
-            la, lu, fa, fu = traces[name]
-            j = i if fell_index[name] is None else min(i, fell_index[name])
-            la.set_data(t[: j + 1], x[: j + 1, 1])
-            lu.set_data(t[: j + 1], u[: j + 1])
-            fa.set_data(t[j: i + 1], x[j: i + 1, 1])
-            fu.set_data(t[j: i + 1], u[j: i + 1])
-        for cur in cursors:
-            cur.set_xdata([t[i], t[i]])
-        head.set_text(f"{title}   t = {t[i]:4.2f} s" if title else f"t = {t[i]:4.2f} s")
-        if progress is not None:
-            progress(k + 1, len(frames))
 
-    path = Path(path)
-    writer = PillowWriter(fps=fps)
-    with writer.saving(fig, str(path), dpi):
-        for k in range(len(frames)):  # one draw per frame (FuncAnimation would draw twice)
-            update(k)
-            writer.grab_frame()
-    return path
+def _draw_frame(scene: _Scene, i: int, artists: dict, traces: dict) -> None:
+    """Move every controller's arm, shadow, pendulum, status and traces to the grid index ``i``."""
+    t, r, rod = scene.t, scene.r, scene.rod
+    for name, (x, u) in scene.data.items():
+        a1, a2 = x[i, 0], x[i, 1]
+        tip = np.array([-r * math.sin(a1), r * math.cos(a1)])
+        # a positive x2 leans the pendulum towards decreasing x1 (the arm accelerates towards increasing
+        # x1 under it: A[3, 2] > 0), which is to the right when seen from the motor (the side view)
+        across = np.array([math.cos(a1), math.sin(a1)])
+        sh = tip + rod * math.sin(a2) * across
+        art = artists[name]
+        art["arm"].set_data([0, tip[0]], [0, tip[1]])
+        art["shadow"].set_data([tip[0], sh[0]], [tip[1], sh[1]])
+        px, py = rod * math.sin(a2), rod * math.cos(a2)
+        art["pend"].set_data([0, px], [0, py])
+        art["bob"].set_data([px], [py])
+        fallen_at = scene.fallen_at[name]
+        if fallen_at is not None and t[i] >= fallen_at:
+            art["status"].set_text(f"fell at t = {fallen_at:.2f} s")
+            art["status"].set_color(FAIL_COLOR)
+        else:
+            art["status"].set_text(f"x2 = {round(a2, 3) + 0.0:+.3f} rad    u = {round(u[i], 2) + 0.0:+6.2f} V")
+            art["status"].set_color("0.15")
+        la, lu, fa, fu = traces[name]
+        fell = scene.fell_index[name]
+        j = i if fell is None else min(i, fell)
+        la.set_data(t[: j + 1], x[: j + 1, 1])
+        lu.set_data(t[: j + 1], u[: j + 1])
+        fa.set_data(t[j: i + 1], x[j: i + 1, 1])
+        fu.set_data(t[j: i + 1], u[j: i + 1])
 
 
 def animate(gains: dict, x0, path, *, params: Params = PAPER_PARAMS, t_final: float = 5.0, dt: float = 1e-3,

@@ -65,67 +65,89 @@ def plot_responses(t, trajectories: dict, starts, *, title: str = "", u_max=None
         parts = {n: run_arrays(trajectories[n][col], t) for n in names}
         fell_any = any(p[2] is not None for p in parts.values())
         any_fell_anywhere |= fell_any
-        held_parts = [p for p in parts.values() if p[2] is None]
-        scale_parts = held_parts or [(x[t <= ev], u[t <= ev], ev) for x, u, ev in parts.values()]
-        for name, (x, u, ev) in parts.items():
-            c = colors[name]
-            series = (x[:, 0], x[:, 1], u)
-            valid = t <= (math.inf if ev is None else ev)
-            tail = (t >= (ev or 0.0)) & (t <= (ev or 0.0) + _FALL_TAIL_S) if ev is not None else np.zeros_like(valid)
-            for r, y in enumerate(series):
-                axes[r, col].plot(t[valid], y[valid], color=c, lw=1.5)
-                if ev is not None:
-                    axes[r, col].plot(t[tail], y[tail], color=c, lw=1.0, alpha=0.3)
-                    k = int(np.argmax(t >= ev))
-                    axes[r, col].axvline(ev, color=c, ls=":", lw=0.9)
-                    axes[r, col].plot([t[k]], [y[k]], "x", color=FAIL_COLOR, ms=9, mew=2, zorder=5, clip_on=True)
-            if ev is not None:
-                left = ev < 0.75 * t[-1]
-                axes[1, col].annotate(f"{name} fell at t = {ev:.2f} s", xy=(ev, 0.62),
-                                      xycoords=("data", "axes fraction"),
-                                      xytext=(5 if left else -5, 0), textcoords="offset points", color=c, fontsize=8,
-                                      ha="left" if left else "right", va="center",
-                                      bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.85))
-        for r, idx in enumerate((0, 1, None)):
-            arrays = [p[1] if idx is None else p[0][:, idx] for p in scale_parts]
-            if r == 2 and u_max is not None:
-                arrays.append(np.array([-u_max, u_max]))
-            lo, hi = _span(arrays)
-            if r == 1 and fell_any:
-                lo, hi = min(lo, -1.15 * FAIL_ANGLE), max(hi, 1.15 * FAIL_ANGLE)
-            axes[r, col].set_ylim(lo, hi)
-            notes = []
-            for name, (x, u, ev) in parts.items():
-                y = (u if idx is None else x[:, idx])[t <= (math.inf if ev is None else ev)]
-                if y.size and (y.min() < lo or y.max() > hi):
-                    notes.append(f"{name} off scale before its fall: {y.min():.3g} to {y.max():.3g} {_UNITS[r]}")
-            if notes:
-                axes[r, col].text(0.99, 0.03, "\n".join(notes), transform=axes[r, col].transAxes, ha="right",
-                                  va="bottom", fontsize=7, color="0.25",
-                                  bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="0.8", alpha=0.9))
-        if fell_any:
-            for s in (1, -1):
-                axes[1, col].axhline(s * FAIL_ANGLE, color=FAIL_COLOR, ls="--", lw=0.8)
-            axes[1, col].text(t[-1], FAIL_ANGLE, "+π: fell ", color=FAIL_COLOR, fontsize=8, ha="right", va="bottom")
-            axes[1, col].text(t[-1], -FAIL_ANGLE, "−π: fell ", color=FAIL_COLOR, fontsize=8, ha="right", va="top")
-        if u_max is not None:
-            for s in (1, -1):
-                axes[2, col].axhline(s * u_max, color="gray", ls=":", lw=0.8)
-            axes[2, col].text(t[-1], u_max, f"limit ±{u_max:g} V ", color="gray", fontsize=8, ha="right", va="top")
-        axes[0, col].set_title(start)
-        axes[2, col].set_xlabel("time [s]")
-        axes[2, col].set_xlim(t[0], t[-1])
+        column = axes[:, col]
+        _draw_runs(column, t, parts, colors)
+        _scale_column(column, t, parts, u_max, fell_any)
+        _mark_limits(column, t, u_max, fell_any)
+        column[0].set_title(start)
+        column[2].set_xlabel("time [s]")
+        column[2].set_xlim(t[0], t[-1])
         for r in range(3):
-            axes[r, col].grid(True, alpha=0.3)
+            column[r].grid(True, alpha=0.3)
+    _label_and_legend(fig, axes, names, colors, any_fell_anywhere, ncol, title)
+    return fig
+
+
+def _draw_runs(column, t, parts: dict, colors: dict) -> None:
+    """One start's runs (``{name: (x, u, fall time)}``) in its column of three panels: solid up to the
+    fall, faded for :data:`_FALL_TAIL_S` after it, a red cross and a note at the fall."""
+    for name, (x, u, ev) in parts.items():
+        c = colors[name]
+        series = (x[:, 0], x[:, 1], u)
+        valid = t <= (math.inf if ev is None else ev)
+        tail = (t >= (ev or 0.0)) & (t <= (ev or 0.0) + _FALL_TAIL_S) if ev is not None else np.zeros_like(valid)
+        for r, y in enumerate(series):
+            column[r].plot(t[valid], y[valid], color=c, lw=1.5)
+            if ev is not None:
+                column[r].plot(t[tail], y[tail], color=c, lw=1.0, alpha=0.3)
+                k = int(np.argmax(t >= ev))
+                column[r].axvline(ev, color=c, ls=":", lw=0.9)
+                column[r].plot([t[k]], [y[k]], "x", color=FAIL_COLOR, ms=9, mew=2, zorder=5, clip_on=True)
+        if ev is not None:
+            left = ev < 0.75 * t[-1]
+            column[1].annotate(f"{name} fell at t = {ev:.2f} s", xy=(ev, 0.62), xycoords=("data", "axes fraction"),
+                               xytext=(5 if left else -5, 0), textcoords="offset points", color=c, fontsize=8,
+                               ha="left" if left else "right", va="center",
+                               bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.85))
+
+
+def _scale_column(column, t, parts: dict, u_max, fell_any: bool) -> None:
+    """Each panel's scale from the runs that held (from the part before the fall when none held), +/- pi
+    on the pendulum panel when a run fell, and a note for a run off that scale before its fall."""
+    held_parts = [p for p in parts.values() if p[2] is None]
+    scale_parts = held_parts or [(x[t <= ev], u[t <= ev], ev) for x, u, ev in parts.values()]
+    for r, idx in enumerate((0, 1, None)):
+        arrays = [p[1] if idx is None else p[0][:, idx] for p in scale_parts]
+        if r == 2 and u_max is not None:
+            arrays.append(np.array([-u_max, u_max]))
+        lo, hi = _span(arrays)
+        if r == 1 and fell_any:
+            lo, hi = min(lo, -1.15 * FAIL_ANGLE), max(hi, 1.15 * FAIL_ANGLE)
+        column[r].set_ylim(lo, hi)
+        notes = []
+        for name, (x, u, ev) in parts.items():
+            y = (u if idx is None else x[:, idx])[t <= (math.inf if ev is None else ev)]
+            if y.size and (y.min() < lo or y.max() > hi):
+                notes.append(f"{name} off scale before its fall: {y.min():.3g} to {y.max():.3g} {_UNITS[r]}")
+        if notes:
+            column[r].text(0.99, 0.03, "\n".join(notes), transform=column[r].transAxes, ha="right",
+                           va="bottom", fontsize=7, color="0.25",
+                           bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="0.8", alpha=0.9))
+
+
+def _mark_limits(column, t, u_max, fell_any: bool) -> None:
+    """The fall level +/- pi (when a run fell) and the voltage limit (dotted), labelled at the right."""
+    if fell_any:
+        for s in (1, -1):
+            column[1].axhline(s * FAIL_ANGLE, color=FAIL_COLOR, ls="--", lw=0.8)
+        column[1].text(t[-1], FAIL_ANGLE, "+π: fell ", color=FAIL_COLOR, fontsize=8, ha="right", va="bottom")
+        column[1].text(t[-1], -FAIL_ANGLE, "−π: fell ", color=FAIL_COLOR, fontsize=8, ha="right", va="top")
+    if u_max is not None:
+        for s in (1, -1):
+            column[2].axhline(s * u_max, color="gray", ls=":", lw=0.8)
+        column[2].text(t[-1], u_max, f"limit ±{u_max:g} V ", color="gray", fontsize=8, ha="right", va="top")
+
+
+def _label_and_legend(fig, axes, names: list, colors: dict, any_fell: bool, ncol: int, title: str) -> None:
+    """The rows' labels, one legend for all columns (with the fall mark if a run fell), the title."""
     axes[0, 0].set_ylabel(r"arm angle $x_1$ [rad]")
     axes[1, 0].set_ylabel(r"pendulum angle $x_2$ [rad]")
     axes[2, 0].set_ylabel("motor voltage $u$ [V]")
     handles = [Line2D([], [], color=colors[n], lw=1.5, label=n) for n in names]
-    if any_fell_anywhere:
+    if any_fell:
         handles.append(Line2D([], [], color=FAIL_COLOR, marker="x", ms=8, mew=2, ls="none",
                               label=f"fall (|x2| = π); faded: the next {_FALL_TAIL_S:g} s, then not drawn"))
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles) if ncol > 1 else min(len(handles), 3),
                fontsize=8, frameon=False)
     if title:
         fig.suptitle(title)
-    return fig

@@ -93,62 +93,75 @@ def plot_rig_response(runs, *, rig, title: str = "", zoom_angle_samples: int = Z
         raise ValueError("plot_rig_response needs at least one run")
     fig = Figure(figsize=(11.0, 9.2 * len(runs) + 0.6), layout="constrained")
     subs = np.atleast_1d(fig.subfigures(len(runs), 1))
-    q, Ts = rig.q, rig.Ts
     u_max = None if math.isinf(rig.u_max) else rig.u_max
     limit_drawn = False
     for sub, run in zip(subs, runs, strict=True):
-        t, x, t_k = run.t, run.x, run.t_k
-        t_end = float(t[-1])
-        za = (0.0, min(t_end, zoom_angle_samples * Ts))
-        zr = (0.0, min(t_end, zoom_rate_s))
+        t_end = float(run.t[-1])
+        windows = {"angle": (0.0, min(t_end, zoom_angle_samples * rig.Ts)), "rate": (0.0, min(t_end, zoom_rate_s))}
         axes = sub.subplots(5, 2, gridspec_kw={"width_ratios": [2.2, 1.0]})
-        for r, (label, kind, i) in enumerate(_ROWS):
-            full, zoom = axes[r]
-            if kind == "input":
-                ts, ys = _steps(t_k, run.u, t_end)
-                true = None
-            else:
-                meas = run.theta[:, i] if kind == "angle" else run.v[:, i]
-                ts, ys = _steps(t_k, meas, t_end)
-                true = x[:, i] if kind == "angle" else x[:, 2 + i]
-            win = za if kind == "angle" else zr
-            for ax in (full, zoom):
-                if true is not None:
-                    ax.plot(t, true, color=TRUE_COLOR, lw=1.1, zorder=3)
-                ax.step(ts, ys, where="post", color=INPUT_COLOR if kind == "input" else MEASURED_COLOR,
-                        lw=1.0 if ax is full else 1.3)
-                ax.grid(True, alpha=0.3)
-            if kind == "input" and u_max is not None and np.nanmax(np.abs(ys)) >= 0.5 * u_max:
-                limit_drawn = True
-                for ax in (full, zoom):  # the limit, where the voltage comes near it (else it flattens the steps)
-                    for s in (1, -1):
-                        ax.axhline(s * u_max, color="gray", ls=":", lw=0.8)
-                    lo, hi = _window(ts, ys, 0.0, t_end)
-                    ax.set_ylim(min(lo, -1.05 * u_max), max(hi, 1.05 * u_max))
-            full.axvspan(*win, color="tab:green", alpha=0.08, lw=0)
-            full.set_xlim(0.0, t_end)
-            full.set_ylabel(label, fontsize=8)
-            zoom.set_xlim(*win)
-            lims = [w for w in (_window(ts, ys, *win), None if true is None else _window(t, true, *win)) if w]
-            if lims:
-                ylim = (min(a for a, _ in lims), max(b for _, b in lims))
-                zoom.set_ylim(*ylim)
-                if kind == "angle":
-                    _encoder_levels(zoom, q, ylim)
-            if kind == "angle":
-                zoom.set_title(f"first {win[1] * 1e3:.0f} ms: one step = one count ({q * 1e3:.2f} mrad)",
-                               fontsize=8)
-            elif r == 2:
-                zoom.set_title(f"first {win[1]:g} s: filter lag ({1e3 / rig.omega_c:.0f} ms time constant)",
-                               fontsize=8)
-            for ax in (full, zoom):
-                ax.tick_params(labelsize=7)
-                if r < 4:
-                    ax.tick_params(labelbottom=False)
-            if r == 4:
-                full.set_xlabel("time [s]", fontsize=8)
-                zoom.set_xlabel("time [s]", fontsize=8)
+        for r, row in enumerate(_ROWS):
+            limit_drawn |= _draw_row(axes[r], r, row, run, rig, windows["angle" if row[1] == "angle" else "rate"])
         sub.suptitle(run.title, fontsize=10)
+    _legend(fig, limit_drawn, u_max, title)
+    return fig
+
+
+def _draw_row(panels, r: int, row: tuple, run: RigRun, rig, win: tuple) -> bool:
+    """Row ``r`` of one run's block: the whole run (``full``, the zoom window shaded) and the zoom on ``win``;
+    ``row`` is ``(label, kind, index)`` of :data:`_ROWS`.  True where the voltage limit was drawn."""
+    label, kind, i = row
+    full, zoom = panels
+    t, x, t_k = run.t, run.x, run.t_k
+    t_end = float(t[-1])
+    q = rig.q
+    u_max = None if math.isinf(rig.u_max) else rig.u_max
+    if kind == "input":
+        ts, ys = _steps(t_k, run.u, t_end)
+        true = None
+    else:
+        meas = run.theta[:, i] if kind == "angle" else run.v[:, i]
+        ts, ys = _steps(t_k, meas, t_end)
+        true = x[:, i] if kind == "angle" else x[:, 2 + i]
+    for ax in (full, zoom):
+        if true is not None:
+            ax.plot(t, true, color=TRUE_COLOR, lw=1.1, zorder=3)
+        ax.step(ts, ys, where="post", color=INPUT_COLOR if kind == "input" else MEASURED_COLOR,
+                lw=1.0 if ax is full else 1.3)
+        ax.grid(True, alpha=0.3)
+    limit_drawn = False
+    if kind == "input" and u_max is not None and np.nanmax(np.abs(ys)) >= 0.5 * u_max:
+        limit_drawn = True
+        for ax in (full, zoom):  # the limit, where the voltage comes near it (else it flattens the steps)
+            for s in (1, -1):
+                ax.axhline(s * u_max, color="gray", ls=":", lw=0.8)
+            lo, hi = _window(ts, ys, 0.0, t_end)
+            ax.set_ylim(min(lo, -1.05 * u_max), max(hi, 1.05 * u_max))
+    full.axvspan(*win, color="tab:green", alpha=0.08, lw=0)
+    full.set_xlim(0.0, t_end)
+    full.set_ylabel(label, fontsize=8)
+    zoom.set_xlim(*win)
+    lims = [w for w in (_window(ts, ys, *win), None if true is None else _window(t, true, *win)) if w]
+    if lims:
+        ylim = (min(a for a, _ in lims), max(b for _, b in lims))
+        zoom.set_ylim(*ylim)
+        if kind == "angle":
+            _encoder_levels(zoom, q, ylim)
+    if kind == "angle":
+        zoom.set_title(f"first {win[1] * 1e3:.0f} ms: one step = one count ({q * 1e3:.2f} mrad)", fontsize=8)
+    elif r == 2:
+        zoom.set_title(f"first {win[1]:g} s: filter lag ({1e3 / rig.omega_c:.0f} ms time constant)", fontsize=8)
+    for ax in (full, zoom):
+        ax.tick_params(labelsize=7)
+        if r < 4:
+            ax.tick_params(labelbottom=False)
+    if r == 4:
+        full.set_xlabel("time [s]", fontsize=8)
+        zoom.set_xlabel("time [s]", fontsize=8)
+    return limit_drawn
+
+
+def _legend(fig: Figure, limit_drawn: bool, u_max, title: str) -> None:
+    """One legend for every block (the limit's entry where it was drawn) and the figure's title."""
     handles = [Line2D([], [], color=TRUE_COLOR, lw=1.1, label="true state (plant)"),
                Line2D([], [], color=MEASURED_COLOR, lw=1.3, drawstyle="steps-post",
                       label=r"controller's view: encoder reading $\theta_k$ / rate estimate $v_k$"),
@@ -158,4 +171,3 @@ def plot_rig_response(runs, *, rig, title: str = "", zoom_angle_samples: int = Z
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False)
     if title:
         fig.suptitle(title, fontsize=11)
-    return fig
