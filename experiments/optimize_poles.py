@@ -150,7 +150,10 @@ def main(argv=None) -> int:
                        "command": "python experiments/optimize_poles.py (previous round: results/search/"
                                   f"{old}_gradient.json)"}
     if set(summary) == set(u_of) and not args.quick:
-        write_json_atomic(out / "optimized_poles.json", result)
+        # the other experiments' entries (rig_robust, the full model's, ...) are kept: only these are replaced
+        path = out / "optimized_poles.json"
+        kept = json.loads(path.read_text()) if path.exists() else {}
+        write_json_atomic(path, {**kept, **result})
         print(f"wrote {out / 'optimized_poles.json'}; python scripts/package_data.py copies it into the package")
     table = write_table(summary, sdir / "table.md") + "".join(hybrid_row(name, runs) for name, runs in summary.items())
     (sdir / "table.md").write_text(table)
@@ -183,7 +186,8 @@ def hybrid_row(name, runs) -> str:
 
 
 def response_figure(runs, u_max, path) -> None:
-    """x2(t) and u(t) of C2 and the hybrid's design from three starts on the x2 axis (one beyond C2's reach)."""
+    """x2(t), x1(t) and u(t) of C2 and the hybrid's design from three starts on the x2 axis (one beyond C2's
+    reach); a fallen run is drawn up to its fall (|x2| = pi) only."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -193,23 +197,26 @@ def response_figure(runs, u_max, path) -> None:
     from ripjax.closed_loop import simulate
 
     starts = [0.4, 0.8, 1.1]
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.5), dpi=120, sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(7.5, 7.0), dpi=120, sharex=True)
     for key, color in (("C2", "tab:gray"), ("hybrid", "tab:red")):
         K = np.asarray(runs[key]["K"], float)
         for d, ls in zip(starts, ("-", "--", ":"), strict=True):
             tr = simulate(K, [0.0, d, 0.0, 0.0], u_max=u_max)
             t, x, u = (np.asarray(v) for v in (tr.t, tr.x, tr.u))
-            axes[0].plot(t, x[:, 1], color=color, ls=ls, label=f"{key}, x2(0) = {d}")
-            axes[1].plot(t, u, color=color, ls=ls)
-    axes[0].set_ylabel("x2 [rad]")
-    axes[0].set_ylim(-np.pi, np.pi)
-    axes[1].set_ylabel("u [V]")
-    axes[1].set_xlabel("t [s]")
-    limit = "no voltage limit" if u_max is None else f"|u| <= {u_max:g} V"
-    axes[0].set_title(f"C2 and the hybrid's design ({limit}), starts on the x2 axis", fontsize=9)
-    axes[0].legend(fontsize=7, ncol=2)
-    for ax in axes:
+            fell = float(np.asarray(tr.event_time))
+            keep = t <= fell if np.isfinite(fell) else np.ones_like(t, bool)
+            label = f"{key}, x2(0) = {d}" + (f" (fell at {fell:.2f} s)" if np.isfinite(fell) else "")
+            axes[0].plot(t[keep], x[keep, 1], color=color, ls=ls, label=label)
+            axes[1].plot(t[keep], x[keep, 0], color=color, ls=ls)
+            axes[2].plot(t[keep], u[keep], color=color, ls=ls)
+    for ax, name in zip(axes, ("x2 (pendulum) [rad]", "x1 (arm) [rad]", "u [V]"), strict=True):
+        ax.set_ylabel(name)
         ax.grid(alpha=0.3)
+    axes[2].set_xlabel("t [s]")
+    limit = "no voltage limit" if u_max is None else f"|u| <= {u_max:g} V"
+    axes[0].set_title(f"C2 and the hybrid's design ({limit}), starts on the x2 axis; fallen runs end at the fall",
+                      fontsize=9)
+    axes[0].legend(fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
