@@ -65,6 +65,7 @@ import numpy as np
 from ._checks import is_traced
 from .errors import InputError, PlacementError
 from .linearize import controllability_matrix
+from .pole_check import _fmt_all, check_conjugate_pairs, check_pole_set
 
 __all__ = ["place", "place_from_coefficients", "placement_error", "characteristic_coefficients", "default_rtol",
            "check_conjugate_pairs", "check_pole_set", "plant_matrices", "PLACE_RTOL", "PLACE_RTOL_FLOAT32", "C1", "C2"]
@@ -93,65 +94,6 @@ def _is_64bit(dtype) -> bool:
 def default_rtol(dtype) -> float:
     """The documented tolerance for a gain of this dtype: :data:`PLACE_RTOL` or :data:`PLACE_RTOL_FLOAT32`."""
     return PLACE_RTOL if _is_64bit(dtype) else PLACE_RTOL_FLOAT32
-
-
-def _fmt(p) -> str:
-    p = complex(p)
-    if p.imag == 0:
-        return f"{p.real:.4g}"
-    return f"{p.real:.4g}{p.imag:+.4g}j"
-
-
-def _fmt_all(poles) -> str:
-    return "[" + ", ".join(_fmt(p) for p in np.sort_complex(np.asarray(poles, np.complex128))) + "]"
-
-
-def _pair_up(p: np.ndarray, where: str | None) -> np.ndarray:
-    """``p`` with near-real poles made real and every complex pole's partner its exact conjugate; raises
-    :class:`~ripjax.errors.InputError` when a complex pole has no partner (tolerance ``1e-8 max(1, |p|)``)."""
-    p = np.array(p, np.complex128).ravel()
-    tol = 1e-8 * max(1.0, float(np.abs(p).max())) if p.size else 0.0
-    near_real = np.abs(p.imag) <= tol
-    p[near_real] = p[near_real].real  # a pole within the tolerance of the real axis IS real
-    free = ~near_real  # complex poles not yet paired
-    for i in np.flatnonzero(free):
-        if not free[i]:
-            continue
-        free[i] = False
-        dist = np.where(free, np.abs(p - np.conj(p[i])), np.inf)
-        j = int(np.argmin(dist))
-        if not dist[j] <= tol:
-            raise InputError(f"poles must come in conjugate pairs (closed under complex conjugation): {_fmt(p[i])} "
-                             f"has no partner {_fmt(np.conj(p[i]))} in {where or _fmt_all(p)}")
-        free[j] = False
-        mid = complex((p[i].real + p[j].real) / 2, (abs(p[i].imag) + abs(p[j].imag)) / 2)
-        p[i], p[j] = (mid, mid.conjugate()) if p[i].imag > 0 else (mid.conjugate(), mid)
-    return p
-
-
-def check_conjugate_pairs(poles: np.ndarray, where: str | None = None) -> None:
-    """Raise :class:`~ripjax.errors.InputError` unless every pole has a conjugate partner (a real pole is
-    its own; tolerance ``1e-8 max(1, |p|)``).  ``where`` names the set in the message."""
-    _pair_up(poles, where)
-
-
-def check_pole_set(poles, n: int = 4, where: str | None = None) -> np.ndarray:
-    """The one pole-set validation (``place``, ``parse_poles`` and so the CLI's ``--poles``, the designer).
-
-    ``n`` finite poles closed under complex conjugation; returns them as a (n,) complex array in which a
-    pole within ``1e-8 max(1, |p|)`` of the real axis is exactly real (``-1+1e-10j`` *is* ``-1``) and the
-    members of each pair are exact conjugates.  One-line :class:`~ripjax.errors.InputError` otherwise.
-    """
-    try:
-        p = np.asarray(poles, dtype=np.complex128)
-    except (TypeError, ValueError, OverflowError):
-        raise InputError(f"poles must be {n} numbers, got {type(poles).__name__}") from None
-    p = p.ravel() if p.ndim == 2 and 1 in p.shape else p
-    if p.ndim != 1 or p.shape[0] != n:
-        raise InputError(f"expected {n} poles (one per state), got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise InputError(f"poles must be finite, got {where or p.tolist()}")
-    return _pair_up(p, where)
 
 
 def characteristic_coefficients(poles):
@@ -404,47 +346,62 @@ def place(A, B, poles, *, rtol: float | None = None, return_error: bool = False)
     if rtol is not None and not (isinstance(rtol, int | float) and rtol > 0):
         raise InputError(f"rtol must be a positive number or None, got {rtol!r}")
     traced_ab, traced_p = is_traced((A, B)), is_traced(poles)
-    if traced_ab:
-        A_j = jnp.asarray(A)
-        if A_j.ndim != 2 or A_j.shape[0] != A_j.shape[1]:
-            raise InputError(f"A must be a square matrix, got shape {A_j.shape}")
-        n = A_j.shape[0]
-        if jnp.size(B) != n:
-            raise InputError(f"B must have shape ({n}, 1) or ({n},) for a single input, got shape {jnp.shape(B)}")
-        wide = False
-    else:
-        A64, B64, wide = _concrete_matrices(A, B)
-        n = A64.shape[0]
+    A64, B64, n, wide = _checked_matrices(A, B, traced_ab)
     if traced_p:
         if jnp.shape(poles) != (n,):
             raise InputError(f"expected {n} poles (one per state), got shape {jnp.shape(poles)}")
     else:
         p = _concrete_poles(poles, n)
         _warn_unstable(p)
-
     if not (traced_ab or traced_p):  # concrete: NumPy float64, checked
-        K = _combine(_ackermann_rows_numpy(A64, B64), np.real(np.poly(p))[1:])
-        achieved = np.linalg.eigvals(A64 - B64 @ K[None, :])
-        err = _poly_error_numpy(achieved, p)
-        if return_error:
-            return K, err
-        tol = PLACE_RTOL if rtol is None else float(rtol)
-        if not err <= tol:
-            raise _failure(A64, B64, K, p, achieved, err, tol)
-        return K
-
+        return _place_concrete(A64, B64, p, rtol, return_error)
     if wide:
         _warn_float32_once()
+    return _place_traced(A, B, A64, B64, traced_ab, jnp.asarray(poles) if traced_p else jnp.asarray(p), return_error)
+
+
+def _checked_matrices(A, B, traced: bool) -> tuple:
+    """``(A64, B64, n, wide)``: the state count, and for concrete ``(A, B)`` their checked float64 copies
+    and whether the input was wider than float32 (:func:`_concrete_matrices`); traced: shapes only."""
+    if not traced:
+        A64, B64, wide = _concrete_matrices(A, B)
+        return A64, B64, A64.shape[0], wide
+    A_j = jnp.asarray(A)
+    if A_j.ndim != 2 or A_j.shape[0] != A_j.shape[1]:
+        raise InputError(f"A must be a square matrix, got shape {A_j.shape}")
+    n = A_j.shape[0]
+    if jnp.size(B) != n:
+        raise InputError(f"B must have shape ({n}, 1) or ({n},) for a single input, got shape {jnp.shape(B)}")
+    return None, None, n, False
+
+
+def _place_concrete(A64: np.ndarray, B64: np.ndarray, p: np.ndarray, rtol, return_error: bool):
+    """Ackermann in NumPy float64, the achieved poles checked against ``rtol`` (see :func:`place`)."""
+    K = _combine(_ackermann_rows_numpy(A64, B64), np.real(np.poly(p))[1:])
+    achieved = np.linalg.eigvals(A64 - B64 @ K[None, :])
+    err = _poly_error_numpy(achieved, p)
+    if return_error:
+        return K, err
+    tol = PLACE_RTOL if rtol is None else float(rtol)
+    if not err <= tol:
+        raise _failure(A64, B64, K, p, achieved, err, tol)
+    return K
+
+
+def _place_traced(A, B, A64, B64, traced_ab: bool, poles: jax.Array, return_error: bool):
+    """Ackermann in JAX, in the working precision (at least float32), differentiable in ``poles``
+    (and in ``A``, ``B`` when they are traced); with ``return_error`` also :func:`placement_error`."""
     if traced_ab:
+        A_j = jnp.asarray(A)
         dtype = jnp.promote_types(jnp.result_type(A_j, B), jnp.float32)
         A_w = A_j.astype(dtype)
         rows = _ackermann_rows_jax(A_w, jnp.asarray(B, dtype))
     else:
         dtype = jnp.promote_types(jnp.result_type(A, B), jnp.float32)
         rows = jnp.asarray(_ackermann_rows_numpy(A64, B64), dtype)
-    alpha = characteristic_coefficients(jnp.asarray(poles) if traced_p else jnp.asarray(p)).astype(dtype)
+    alpha = characteristic_coefficients(poles).astype(dtype)
     K = _combine(rows, alpha)
     if not return_error:
         return K
     A_e, B_e = (A_w, B) if traced_ab else (jnp.asarray(A64, dtype), jnp.asarray(B64, dtype))
-    return K, placement_error(A_e, B_e, K, jnp.asarray(poles) if traced_p else jnp.asarray(p))
+    return K, placement_error(A_e, B_e, K, poles)
