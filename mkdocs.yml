@@ -94,6 +94,7 @@ nav:
   - Pole search: search.md
   - A real rig: rig.md
   - The full model and presets: furuta.md
+  - Identifying your rig: identify.md
   - Exporting a controller: export.md
   - CLI: cli.md
   - python-control interop: interop.md
@@ -110,6 +111,7 @@ nav:
       - Sharding: api/sharding.md
       - ripjax.paper: api/paper.md
       - ripjax.search: api/search.md
+      - ripjax.identify: api/identify.md
       - ripjax.export: api/export.md
       - ripjax.viz: api/viz.md
       - ripjax.cli: api/cli.md

@@ -164,11 +164,11 @@ def figure(per: dict, path: Path) -> None:
     ax1.set_yscale("log")
     ax1.axhline(1, color="k", ls="--", lw=0.8)
     ax1.axhline(10, color="k", ls=":", lw=0.8)
-    ax1.text(len(COMBOS) - 0.5, 1.1, "1 % (a, b, c, m g L, Km)", ha="right", fontsize=8)
-    ax1.text(len(COMBOS) - 0.5, 11, "10 % (Be, Bp)", ha="right", fontsize=8)
+    ax1.text(-0.4, 1.15, "1 % (a, b, c, m g L, Km)", ha="left", fontsize=8)
+    ax1.text(-0.4, 11.5, "10 % (Be, Bp)", ha="left", fontsize=8)
     ax1.set_ylabel("|estimate − true| / true [%]")
     ax1.set_title("error of each identifiable combination, every plant (±20 % around each preset)", fontsize=10)
-    ax1.legend(fontsize=8, loc="lower left")
+    ax1.legend(fontsize=8, loc="lower right")
     ax2.axvline(-3, color="k", ls="--", lw=0.8)
     ax2.axvline(3, color="k", ls="--", lw=0.8)
     ax2.set_xlabel("(estimate − true) / standard error (clipped at ±6)")
@@ -184,7 +184,7 @@ def stage_timing(out: Path) -> dict:
     with tempfile.TemporaryDirectory() as d:
         write_log(Path(d) / "log.csv", experiment_log(true, preset, "timing"), ["the recovery study's timing log"])
         (Path(d) / "template.toml").write_text(params_to_toml(template_of(true, preset)))
-        cmd = [sys.executable, "-m", "ripjax", "identify", str(Path(d) / "log.csv"), "--params",
+        cmd = [sys.executable, "-m", "ripjax.cli", "identify", str(Path(d) / "log.csv"), "--params",
                str(Path(d) / "template.toml"), "--out", str(Path(d) / "fit"), "--quiet"]
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, env={**os.environ, "RIPJAX_CACHE_DIR": str(Path(d) / "cache")})
@@ -258,18 +258,22 @@ def stage_robust(out: Path, evaluations: int, plants: int, n_train: int) -> dict
         common = ["--rig", preset, "--tolerance", str(d / "fit" / "tolerance.toml"), "--method", "cmaes",
                   "--evaluations", str(evaluations), "--plants", str(plants), "--n-train", str(n_train),
                   "--validation-plants", "4", "--n-validation", "256", "--quiet"]
-        for who, params in (("identified", d / "fit" / "params.toml"), ("true", d / "true.toml")):
+        designs = (("identified", d / "fit" / "params.toml"), ("true", d / "true.toml"),
+                   ("preset", d / "template.toml"))  # the preset (with the weighed m): what a user had before
+        for who, params in designs:
             assert main(["optimize", "--params", str(params), *common, "--out", str(d / f"{who}.json")]) == 0
             res[who] = json.loads((d / f"{who}.json").read_text())
         X = np.asarray(sobol_states(4096, seed=7))
-        for who in ("identified", "true"):
+        for who, _ in designs:
             K = np.asarray(res[who]["K"])
             res[who] = {"poles": res[who]["poles"], "K": K.tolist(),
                         "caught_true_rig": float(rig_verdicts(K, X, rig=rig, params=true).caught.mean())}
         res["tolerance"] = (d / "fit" / "tolerance.toml").read_text()
     res["difference"] = res["identified"]["caught_true_rig"] - res["true"]["caught_true_rig"]
+    res["difference_preset"] = res["preset"]["caught_true_rig"] - res["true"]["caught_true_rig"]
     print(f"robust: identified-plant design {res['identified']['caught_true_rig']:.3f}, true-plant design "
-          f"{res['true']['caught_true_rig']:.3f} on the true plant's rig", flush=True)
+          f"{res['true']['caught_true_rig']:.3f}, preset design {res['preset']['caught_true_rig']:.3f} on the true "
+          "plant's rig", flush=True)
     return res
 
 
@@ -288,17 +292,31 @@ def main(argv=None) -> int:
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     summary["machine"] = f"{platform.node()} ({os.cpu_count()} cores), {platform.processor() or platform.machine()}"
     t0 = time.perf_counter()
+    commands = summary.setdefault("commands", {})
+    this = "python experiments/identify_recovery.py " + " ".join(argv or sys.argv[1:])
+
+    def save(stage):
+        commands[stage] = this
+        summary_path.write_text(json.dumps(summary, indent=1) + "\n")
+
     if args.stage in ("all", "recovery"):
         per = stage_recovery(args.plants, out)
         summary["recovery"] = summarise(per)
         figure(per, out / "recovery.png")
+        save("recovery")
+    elif (out / "recovery.json").exists():  # a later stage alone: the table is remade from the saved plants
+        per = json.loads((out / "recovery.json").read_text())
+        summary["recovery"] = summarise(per)
+        figure(per, out / "recovery.png")
     if args.stage in ("all", "timing"):
         summary["timing"] = stage_timing(out)
+        save("timing")
     if args.stage in ("all", "compare"):
         summary["compare"] = stage_compare(out)
+        save("compare")
     if args.stage in ("all", "robust"):
         summary["robust"] = stage_robust(out, args.evaluations, args.robust_plants, args.n_train)
-    summary["command"] = "python " + " ".join([Path(sys.argv[0]).name, *(argv or sys.argv[1:])])
+        save("robust")
     summary_path.write_text(json.dumps(summary, indent=1) + "\n")
     if "recovery" in summary:
         extra = {}
@@ -315,7 +333,8 @@ def main(argv=None) -> int:
             r = summary["robust"]
             extra["end to end (caught on the true plant's rig)"] = (
                 f"design on the identified plant {r['identified']['caught_true_rig']:.3f}, on the true plant "
-                f"{r['true']['caught_true_rig']:.3f} (difference {r['difference']:+.3f}; target within 0.03)")
+                f"{r['true']['caught_true_rig']:.3f} (difference {r['difference']:+.3f}; target within 0.03); on the "
+                f"unidentified preset {r['preset']['caught_true_rig']:.3f}")
         (out / "recovery_table.md").write_text(table_md(summary["recovery"], extra))
     print(f"done in {time.perf_counter() - t0:.0f} s; wrote {out}")
     return 0

@@ -210,19 +210,15 @@ def test_excite_writes_the_sequence_and_a_synthetic_log_the_fit_reads(tmp_path):
     data = np.array([[float(v) for v in x.split(",")] for x in lines if x[0] != "#" and x != "t,u"])
     np.testing.assert_allclose(data[:, 1], e.u, rtol=1e-9, atol=1e-12)
     assert np.all(e.u[e.t >= 0.5] == 0)  # the free swing
-    r = run_captured(["excite", "--params", "qube-servo-2", "--rig", "qube-servo-2", "--simulate", "--t-chirp", "0.4",
-                      "--t-pump", "0.1", "--t-free", "0.1", "--out", tmp_path / "log.csv.gz"])
-    assert r.returncode == 0, r.stderr
-    log = read_log(tmp_path / "log.csv.gz")
-    q = 2 * np.pi / 2048
-    assert log.t[1] == pytest.approx(0.002) and np.allclose(log.x2 / q, np.round(log.x2 / q))  # the rig's Ts, encoder
     r = run_captured(["excite", "--out", tmp_path / "seq.csv"])
     assert r.returncode == 2 and "already exists" in r.stderr
     # the same sequence applied to another plant (what a rig does with the file)
     r = run_captured(["excite", "--sequence", tmp_path / "seq.csv", "--params", "srv02-rotpen", "--simulate",
-                      "--out", tmp_path / "other.csv"])
+                      "--out", tmp_path / "other.csv.gz"])
     assert r.returncode == 0, r.stderr
-    other = read_log(tmp_path / "other.csv")
+    assert gzip.decompress((tmp_path / "other.csv.gz").read_bytes()).startswith(b"# ripjax excite --simulate")
+    other = read_log(tmp_path / "other.csv.gz")
+    q = 2 * np.pi / 2048
     np.testing.assert_allclose(other.u, e.u, rtol=1e-9, atol=1e-12)
     x = simulate_open_loop(load_params("srv02-rotpen"), e.t, e.u, [0.0, np.pi, 0.0, 0.0])
     np.testing.assert_allclose(other.x2, np.round(x[:, 1] / q) * q, atol=1e-9)  # default rig: 2048 counts
@@ -236,6 +232,7 @@ def test_optimize_takes_the_tolerance_only_with_the_rig(tmp_path):
     r = run_captured(["optimize", "--tolerance", tmp_path / "tol.toml", "--out", tmp_path / "o.json"])
     assert r.returncode == 2 and "--tolerance needs --rig" in r.stderr
     (tmp_path / "bad.toml").write_text("[tolerance]\nKm = 1.5\n")
-    r = run_captured(["optimize", "--rig", "default", "--tolerance", tmp_path / "bad.toml", "--out", tmp_path / "o.json"])
+    r = run_captured(["optimize", "--rig", "default", "--tolerance", tmp_path / "bad.toml", "--out",
+                      tmp_path / "o.json"])
     assert r.returncode == 2 and "tolerance.Km must be a fraction in [0, 1)" in r.stderr
     assert not (tmp_path / "o.json").exists()

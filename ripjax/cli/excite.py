@@ -116,8 +116,9 @@ def run(args) -> int:
         raise
     if not args.quiet:
         what = "log (simulated)" if args.simulate else "voltage sequence"
+        tail = "" if args.sequence is not None else f", pendulum frequency {e.f_pump:.3g} Hz"
         print(f"wrote the {what} to {out}: {e.t.size} samples, {e.t[-1] + profile.Ts:g} s, amplitude "
-              f"{e.amplitude:.4g} V, pendulum frequency {e.f_pump:.3g} Hz")
+              f"{e.amplitude:.4g} V{tail}")
     return 0
 
 

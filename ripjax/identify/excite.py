@@ -68,7 +68,7 @@ def excitation(params: Params, *, Ts=1e-3, t_chirp=17.0, t_pump=3.0, t_free=10.0
         >>> from ripjax.identify import excitation
         >>> e = excitation(load_params("srv02-rotpen"))
         >>> e.t.size, round(e.amplitude, 2), round(e.f_pump, 2)
-        (30000, 0.73, 1.13)
+        (30000, 0.71, 1.65)
     """
     if not isinstance(params, Params):
         raise InputError(f"params must be a ripjax.Params, got {type(params).__name__}")

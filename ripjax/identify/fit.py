@@ -30,9 +30,11 @@ Gauss-Newton does in ten.
 ``s^2 = |r_y|^2 / (2 N - n_unknowns)`` (as MATLAB's ``nlgreyest`` reports it: :attr:`FitResult.se_gn`), assumes
 independent measurement errors.  Encoder quantisation errors are not: an angle that moves slowly, or rests,
 stays on one count for many samples (seconds, when the arm stops during the free swing).  The reported
-:attr:`FitResult.se` is therefore the sandwich ``[A^-1 M A^-1]_theta 2N / (2N - n_unknowns)``, ``A = J^T J``,
-``M = sum_b S_b S_b^T`` with ``S_b`` the score ``J^T r`` summed over a block ``b`` (by default one shooting
-segment: the cluster-robust covariance), and the correlation matrix comes from it.  The recovery study
+:attr:`FitResult.se` is therefore the larger of that and the sandwich ``[A^-1 M A^-1]_theta 2N / (2N -
+n_unknowns)``, ``A = J^T J``, ``M = sum_b S_b S_b^T`` with ``S_b`` the score ``J^T r`` summed over a block ``b``
+(by default one shooting segment, at most ``N / 20`` samples: the cluster-robust covariance; with few blocks it
+can come out below the Gauss-Newton one by chance, while correlated errors only widen the true spread), and the
+correlation matrix comes from the sandwich.  The recovery study
 (``results/identify/``) measures how often each covers the actual error.
 
 Not converged (``max_iter`` iterations, or the damping grew without bound): :class:`~ripjax.errors.InputError`,
@@ -82,6 +84,9 @@ class FitSettings(NamedTuple):
 
 
 DEFAULT_SETTINGS = FitSettings()
+
+MIN_BLOCKS = 20
+"""The robust standard errors use blocks of one segment, but never fewer than this many blocks in all."""
 
 
 class Problem(NamedTuple):
@@ -174,7 +179,9 @@ def make_problem(logs, template: Params, fit_keys=None, settings: FitSettings = 
         seg_log[j], seg_start[j] = i, s0
     w = settings.w * np.array([1.0, 1.0, settings.tau, settings.tau])
     h = float(np.median(np.concatenate([np.diff(g.t) for g in logs])))
-    block = L if settings.block_s is None else int(min(L, max(1, round(settings.block_s / h))))
+    n_all = sum(g.n for g in logs)
+    block = min(L, max(1, n_all // MIN_BLOCKS)) if settings.block_s is None else \
+        int(min(L, max(1, round(settings.block_s / h))))
     return Problem(coords, H, U, Y, W, X0, np.array(pairs, int).reshape(-1, 2), seg_log, seg_start, logs,
                    int(settings.n_sub), w, block)
 
@@ -313,9 +320,13 @@ class FitResult(NamedTuple):
         fixed: the raw parameters kept at the template, with why.
         sigma: the residual standard deviation (rad); ``rms`` per log ``{"x1": ..., "x2": ...}``.
         simulated: per log the simulated angles (N, 2) of the fitted segments.
-        iterations, converged, wall_s, history (cost per accepted iteration), n_residuals, n_unknowns,
-        segments (count), X0 (the segments' fitted starts), z (dimensionless coordinates), clipped (estimates
-        below 0 of keys that cannot be negative, set to 0 in ``params``).
+        iterations: accepted Levenberg-Marquardt steps; ``converged`` (always true: otherwise :class:`NotConverged`).
+        wall_s: the fit's wall-clock (s); ``history`` the cost after each accepted iteration.
+        n_residuals: angle residuals (2 per sample); ``n_unknowns`` coordinates + 4 per segment; ``segments``.
+        X0: the segments' fitted starts; ``z`` the dimensionless coordinates.
+        clipped: estimates below 0 of keys that cannot be negative, set to 0 in ``params``.
+        se_gn: the Gauss-Newton standard errors (residual variance, independent errors); ``se`` is the larger of
+            these and the cluster-robust sandwich's.
     """
 
     names: tuple
@@ -358,7 +369,7 @@ _WHY_FIXED = {
 
 def fit(logs, template: Params, fit_keys=None, settings: FitSettings = None, progress=None,
         problem: Problem | None = None) -> FitResult:
-    """Fit the plant to ``logs`` (:class:`~ripjax.identify.Log`, one or several experiments) from ``template``.
+    """Fit the plant to ``logs`` (:class:`~ripjax.identify.logs.Log`, one or several experiments) from ``template``.
 
     ``fit_keys``: raw parameter names to free (default: all of the template's model keys but ``g``; the rigid
     body's ``m, r, L, Je`` become the combinations ``a, c, m g L``, see :mod:`ripjax.identify.coords`).
@@ -367,17 +378,7 @@ def fit(logs, template: Params, fit_keys=None, settings: FitSettings = None, pro
     Raises:
         InputError: bad logs or keys (:func:`make_problem`); :class:`NotConverged`.
 
-    Example:
-        >>> import numpy as np
-        >>> from ripjax import load_params
-        >>> from ripjax.identify import excitation, fit, log_from_arrays, simulate_open_loop
-        >>> true = load_params("qube-servo-2")
-        >>> e = excitation(true, t_chirp=3.0, t_pump=1.0, t_free=1.0)
-        >>> x = simulate_open_loop(true, e.t, e.u, [0.0, np.pi, 0.0, 0.0])
-        >>> log = log_from_arrays(e.t, e.u, x[:, 0], x[:, 1])
-        >>> r = fit(log, true.replace(Km=0.006, Be=0.0004), ["Km", "Be"])
-        >>> [round(float(v), 6) for v in r.estimate]  # the true Km = 0.005, Be = 0.00048
-        [0.005, 0.00048]
+    A worked example (a log, the fit, the robust design on it): docs/identify.md and ``examples/identify/``.
     """
     t_start = time.perf_counter()
     settings = DEFAULT_SETTINGS if settings is None else settings
@@ -442,12 +443,14 @@ def _result(problem: Problem, z, X0, A, cost, iterations, history, wall) -> FitR
     _, _, _, M = _normal(problem, z, X0, meat=True)
     scale2 = np.outer(coords.scale, coords.scale)
     cov_gn = s2 * Ainv[:p, :p] * scale2
-    cov = (Ainv @ M @ Ainv)[:p, :p] * scale2 * (problem.n_residuals / dof)
+    cov_sw = (Ainv @ M @ Ainv)[:p, :p] * scale2 * (problem.n_residuals / dof)
     theta = coords.template + coords.scale * z
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se_sw = np.sqrt(np.maximum(np.diag(cov_sw), 0.0))
     se_gn = np.sqrt(np.maximum(np.diag(cov_gn), 0.0))
-    d = np.where(se > 0, se, 1.0)
-    corr = cov / np.outer(d, d)
+    d = np.where(se_sw > 0, se_sw, 1.0)
+    corr = cov_sw / np.outer(d, d)
+    se = np.maximum(se_sw, se_gn)  # correlated errors only widen; the sandwich of few blocks can come out below
+    cov = corr * np.outer(se, se)
     raw = raw_values(coords, theta)
     keys, Jr = raw_jacobian(coords, theta)
     raw_cov = Jr @ cov @ Jr.T

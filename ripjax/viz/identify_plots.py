@@ -15,7 +15,7 @@ def _thin(n: int, most: int = 4000) -> slice:
 
 def plot_fit(logs, simulated, title: str = "") -> Figure:
     """Per log (a row): arm and pendulum angles measured (grey) and simulated by the fitted plant (colour),
-    and the residuals of both (mrad).  ``logs``: :class:`~ripjax.identify.Log`; ``simulated``: (N, 2) each."""
+    and the residuals of both (mrad).  ``logs``: :class:`~ripjax.identify.logs.Log`; ``simulated``: (N, 2) each."""
     n = len(logs)
     fig = Figure(figsize=(13, 3.0 * n + 0.6), layout="constrained")
     axes = np.atleast_2d(fig.subplots(n, 3, squeeze=False))
