@@ -236,3 +236,40 @@ def test_optimize_takes_the_tolerance_only_with_the_rig(tmp_path):
                       tmp_path / "o.json"])
     assert r.returncode == 2 and "tolerance.Km must be a fraction in [0, 1)" in r.stderr
     assert not (tmp_path / "o.json").exists()
+
+
+def test_several_logs_are_cut_into_segments_that_never_join_across_logs():
+    t1, t2 = np.arange(0, 2.5, 0.01), np.arange(0, 1.0, 0.005)  # two experiments, two sample rates
+    logs = [Log(t, np.sin(t), 0.1 * t, np.pi - 0.2 * np.cos(3 * t), name=f"log{i}") for i, t in enumerate((t1, t2))]
+    problem = make_problem(logs, TRUE, ["Km", "Be"], FitSettings(segment_s=1.0))
+    # log 0: 250 samples in segments of 100 (the last 50 join as a whole half); log 1: 200 samples, one segment
+    assert problem.seg_log.tolist() == [0, 0, 0, 1] and problem.seg_start.tolist() == [0, 100, 200, 0]
+    assert problem.W.sum(axis=1).tolist() == [100, 100, 50, 200]
+    assert problem.pairs.tolist() == [[0, 1], [1, 2]]  # continuity within a log only
+    assert problem.H[0, 99] == pytest.approx(0.01) and problem.H[2, 49] == 0 and problem.H[3, 0] == pytest.approx(0.005)
+    assert problem.n_unknowns == 2 + 4 * 4 and problem.n_residuals == 2 * 450
+
+
+def test_the_fit_refuses_float32():
+    import jax
+
+    log = Log(np.arange(0, 1, 0.01), np.zeros(100), np.zeros(100), np.linspace(3.0, 3.1, 100))
+    with jax.enable_x64(False), pytest.raises(InputError, match="the fit needs float64"):
+        make_problem([log], TRUE)
+
+
+def test_the_committed_worked_example_is_consistent():
+    """examples/identify: the fitted plant loads, equals its fit.json, and is within 0.1 % of the true plant (which
+    identify never read); the tolerance file loads."""
+    from pathlib import Path
+
+    d = Path(__file__).resolve().parent.parent / "examples" / "identify"
+    rec = json.loads((d / "fit" / "fit.json").read_text())
+    fitted, true = load_params(d / "fit" / "params.toml"), load_params(d / "true_plant.toml")
+    assert fitted.Km == pytest.approx(rec["estimates"]["Km"]["estimate"], rel=1e-12)
+    for k, v in combinations(fitted).items():
+        t = combinations(true)[k]
+        if t:
+            assert abs(v - t) / t < 1e-3, k
+    assert load_tolerance(d / "fit" / "tolerance.toml")["Km"] == 0.005
+    assert read_log(d / "srv02_log.csv.gz", counts_per_rev=4096).n == 30000

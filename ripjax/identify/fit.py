@@ -132,10 +132,13 @@ def make_problem(logs, template: Params, fit_keys=None, settings: FitSettings = 
     """Check the logs against the fit (before any work) and cut them into segments.
 
     Raises:
-        InputError: a log whose pendulum angle never changes; fewer angle samples than unknowns; bad keys
-            (:func:`~ripjax.identify.coords.coordinates`).
+        InputError: JAX not in float64; a log whose pendulum angle never changes; fewer angle samples than unknowns;
+            bad keys (:func:`~ripjax.identify.coords.coordinates`).
     """
     settings = DEFAULT_SETTINGS if settings is None else settings
+    if jnp.result_type(float) != jnp.float64:
+        raise InputError("the fit needs float64 (its standard errors are 1e-4 of the estimates and below): call "
+                         "jax.config.update('jax_enable_x64', True) before the first array (the CLI runs in float64)")
     if isinstance(logs, Log):
         logs = [logs]
     logs = tuple(logs)
