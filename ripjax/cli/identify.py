@@ -9,7 +9,8 @@ NAME = "identify"
 HELP = "fit the plant's parameters to logs of a rig (Levenberg-Marquardt through the simulator)"
 EPILOG = """examples:
   ripjax excite --params qube-servo-2 --out runs/experiment.csv
-  ripjax identify examples/identify/qube_log.csv.gz --params qube-servo-2 --out runs/my_qube
+  ripjax identify examples/identify/srv02_log.csv.gz --params examples/identify/template.toml \
+      --counts-per-rev 4096 --out runs/my_srv02
   ripjax identify run1.csv run2.csv --params my_rig.toml --counts-per-rev 2048 --fit Km,Be,Bp --out runs/fit
   ripjax optimize --rig qube-servo-2 --params runs/my_qube/params.toml --tolerance runs/my_qube/tolerance.toml \\
       --method cmaes --evaluations 41 --out runs/robust_on_mine.json
