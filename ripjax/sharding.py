@@ -34,6 +34,8 @@ __all__ = [
     "gather",
     "map_sharded",
     "chunk_rows",
+    "bucket",
+    "padded_rows",
     "default_chunk",
     "CHUNK_PER_DEVICE",
     "use_all_cpu_cores",
@@ -64,15 +66,36 @@ def batch_sharding(devices=None) -> NamedSharding:
     return NamedSharding(mesh, PartitionSpec(AXIS))
 
 
-def padded_rows(N: int, n_dev: int) -> int:
-    """Rows after padding N rows for n_dev devices: a multiple of ``n_dev``, and of ``n_dev * ALIGN``
-    once every device gets at least ``ALIGN`` rows (see :data:`ALIGN`)."""
-    unit = n_dev * ALIGN if N >= n_dev * ALIGN else n_dev
-    return N + (-N) % unit
+def bucket(rows: int) -> int:
+    """The padded share of one device: :data:`ALIGN` for up to ``ALIGN`` rows, else the next of
+    ``ALIGN * {2, 3, 4, 6, 8, 12, ...}`` (powers of two and one and a half times them), at least ``rows``.
+
+    A kernel is compiled once per batch shape, so padding every batch up to a few dozen sizes instead
+    of a multiple of ``ALIGN`` lets batches of other sizes reuse one compiled program (a sweep of
+    300 starts after one of 260, the designer's next request, the test suite's many sizes) for at most
+    a third more rows (15 % on average), and every batch runs the vectorised code (a lone row run
+    unpadded took a scalar path that differs from the batched one in the last bits)."""
+    units = -(-max(int(rows), 1) // ALIGN)
+    if units > 2:
+        power = 1 << (units - 1).bit_length()
+        units = 3 * power // 4 if 3 * power // 4 >= units else power
+    return units * ALIGN
 
 
-def shard_batch(x, devices=None):
-    """Pad ``x`` (N, ...) (:func:`padded_rows`) and place it sharded over axis 0 of the devices.
+def padded_rows(N: int, n_dev: int, chunk_per_device: int | None = None) -> int:
+    """Rows after padding N rows for n_dev devices: ``n_dev`` shares of :func:`bucket` size each (so a
+    multiple of ``n_dev * ALIGN``, see :data:`ALIGN`), a share never above ``chunk_per_device`` when
+    that is given (and at least the rows there are)."""
+    share = -(-int(N) // n_dev)
+    size = bucket(share)
+    if chunk_per_device is not None and size > chunk_per_device:
+        size = max(share, int(chunk_per_device))
+    return n_dev * size
+
+
+def shard_batch(x, devices=None, rows: int | None = None):
+    """Pad ``x`` (N, ...) to ``rows`` (default :func:`padded_rows`) and place it sharded over axis 0 of
+    the devices.
 
     Returns ``(x_sharded, N)``.  With one device, one process and nothing to pad, ``x`` is returned
     unchanged.  Padding rows are copies of the last row; :func:`gather` trims them.
@@ -80,7 +103,7 @@ def shard_batch(x, devices=None):
     devices = jax.devices() if devices is None else list(devices)
     n_dev = len(devices)
     N = x.shape[0]
-    pad = padded_rows(N, n_dev) - N
+    pad = (padded_rows(N, n_dev) if rows is None else int(rows)) - N
     if n_dev == 1 and jax.process_count() == 1 and not pad:
         return x, N
     host = np.asarray(x)
@@ -103,22 +126,24 @@ def gather(y, N):
     return jax.tree_util.tree_map(lambda leaf: _gather_leaf(leaf, N), y)
 
 
-def default_chunk(devices, N: int) -> int:
-    """The default ``chunk_per_device`` of :func:`map_sharded`: the cache-sized cap on CPU, none else."""
-    return CHUNK_PER_DEVICE if devices[0].platform == "cpu" else max(int(N), 1)
+def default_chunk(devices, N: int) -> int | None:
+    """The default ``chunk_per_device`` of :func:`map_sharded`: the cache-sized cap on CPU, none
+    (``None``) else."""
+    return CHUNK_PER_DEVICE if devices[0].platform == "cpu" else None
 
 
-def chunk_rows(N: int, n_dev: int, chunk_per_device: int = CHUNK_PER_DEVICE) -> tuple[int, int]:
+def chunk_rows(N: int, n_dev: int, chunk_per_device: int | None = CHUNK_PER_DEVICE) -> tuple[int, int]:
     """``(rows per call, number of calls)`` that :func:`map_sharded` uses for N rows on n_dev devices.
 
-    One call (``rows = N``, unpadded) when N fits; else equal chunks, a multiple of ``n_dev`` each.
+    One call when N fits in ``chunk_per_device`` rows per device, else equal chunks; either way the
+    rows of a call are padded (:func:`padded_rows`) to a multiple of ``n_dev``, at most
+    ``chunk_per_device`` per device.
     """
-    cap = max(1, int(chunk_per_device)) * n_dev
-    if N <= cap:
-        return N, 1
-    n_chunks = -(-N // cap)
-    size = -(-N // n_chunks)
-    return padded_rows(size, n_dev), n_chunks
+    if chunk_per_device is None:  # no limit
+        return padded_rows(N, n_dev), 1
+    chunk = max(1, int(chunk_per_device))
+    n_chunks = max(1, -(-int(N) // (chunk * n_dev)))
+    return padded_rows(-(-int(N) // n_chunks), n_dev, chunk), n_chunks
 
 
 def map_sharded(fn, x, *, chunk_per_device: int | None = None, devices=None):
@@ -137,12 +162,13 @@ def map_sharded(fn, x, *, chunk_per_device: int | None = None, devices=None):
         chunk_per_device = default_chunk(devices, N)
     size, n_chunks = chunk_rows(N, len(devices), chunk_per_device)
     if n_chunks == 1:
-        xs, n = shard_batch(x, devices)
+        xs, n = shard_batch(x, devices, rows=size)
         return gather(fn(xs), n)
     host = np.asarray(x)
     pad = size * n_chunks - N
     host = np.concatenate([host, np.repeat(host[-1:], pad, axis=0)], axis=0)
-    outs = [gather(fn(shard_batch(host[i * size : (i + 1) * size], devices)[0]), size) for i in range(n_chunks)]
+    outs = [gather(fn(shard_batch(host[i * size : (i + 1) * size], devices, rows=size)[0]), size)
+            for i in range(n_chunks)]
     return jax.tree_util.tree_map(lambda *parts: jnp.concatenate(parts, axis=0)[:N], *outs)
 
 

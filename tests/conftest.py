@@ -271,3 +271,29 @@ def pytest_itemcollected(item):
     name = item.path.name
     if name in SLOW_FILES or item.originalname in SLOW_TESTS.get(name, ()):
         item.add_marker(pytest.mark.slow)
+
+
+# ---------------------------------------------------------------- CPU seconds per test (opt-in)
+
+_TIMES = os.environ.get("RIPJAX_TEST_TIMES")
+"""``RIPJAX_TEST_TIMES=FILE``: append ``nodeid<TAB>phase<TAB>wall<TAB>cpu`` for every test phase, where cpu
+counts this process and the subprocesses it waited for.  CPU seconds depend far less on the machine's
+load than wall-clock, so the suite's budget can be measured while other work runs (docs/testing.md)."""
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    if not _TIMES:
+        yield
+        return
+    import resource
+    import time
+
+    def cpu():
+        own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+    w0, c0 = time.perf_counter(), cpu()
+    yield
+    with open(_TIMES, "a") as fh:
+        fh.write(f"{item.nodeid}\tall\t{time.perf_counter() - w0:.3f}\t{cpu() - c0:.3f}\n")

@@ -16,7 +16,8 @@ import pytest
 import ripjax
 
 T_FINAL = 1.0
-SIZES = (7, 8, 1, 13)  # 7, 1 and 13 do not divide by 2 devices: padded with copies of the last row, trimmed
+SIZES = (7, 8, 1, 13, 40)  # padded with copies of the last row to 16 rows per device (sharding.ALIGN), 40 to
+# 32 per device (the next size, 2 x ALIGN), and trimmed
 
 
 def starts(n):
@@ -53,7 +54,7 @@ for n in {SIZES!r}:
     # the jitted kernel on the padded batch really produces a sharded result
     loop, n_steps = make_loop(K), int(round({T_FINAL} / 1e-3))
     sharded, n_true = batch.shard_batch(jnp.asarray(x0))
-    padded = n + (-n) % 2
+    padded = 32 if n <= 32 else 64  # two shares of 16 rows (ALIGN), or of 32 (the next bucket)
     assert n_true == n and sharded.shape == (padded, 4), (n_true, sharded.shape)
     assert len(sharded.sharding.device_set) == 2
     y = mp_batch(loop, sharded, n_steps=n_steps)[0]
@@ -66,10 +67,11 @@ for n in {SIZES!r}:
     y_host = np.asarray(y)
     assert np.array_equal(y_host[n:], np.repeat(y_host[n - 1 : n], padded - n)), y_host  # padding rows
     assert np.array_equal(y_host[:n], np.asarray(mp)), (y_host, mp)  # gather trims the padding
-    # several calls: at most 2 rows per device and call (3 or 4 calls of 4 rows, the last one padded)
+    # several calls: at most 2 rows per device and call (1 call of 4 rows for up to 4, else ceil(n/4) of 4,
+    # the last one padded): the cap wins over the padding to ALIGN
     kernel = lambda xs: mp_batch(loop, xs, n_steps=n_steps)[0]
     rows, calls = batch.chunk_rows(n, 2, chunk_per_device=2)
-    assert (rows, calls) == ((n, 1) if n <= 4 else (4, -(-n // 4))), (n, rows, calls)
+    assert (rows, calls) == ((4, 1) if n <= 4 else (4, -(-n // 4))), (n, rows, calls)
     chunked = batch.map_sharded(kernel, jnp.asarray(x0), chunk_per_device=2)
     assert chunked.shape == (n,), chunked.shape
     out[str(n)] = {{
