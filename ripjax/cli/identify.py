@@ -9,10 +9,10 @@ NAME = "identify"
 HELP = "fit the plant's parameters to logs of a rig (Levenberg-Marquardt through the simulator)"
 EPILOG = """examples:
   ripjax excite --params qube-servo-2 --out runs/experiment.csv
-  ripjax identify examples/identify/srv02_log.csv.gz --params examples/identify/template.toml \
+  ripjax identify examples/identify/srv02_log.csv.gz --params examples/identify/template.toml \\
       --counts-per-rev 4096 --out runs/my_srv02
   ripjax identify run1.csv run2.csv --params my_rig.toml --counts-per-rev 2048 --fit Km,Be,Bp --out runs/fit
-  ripjax optimize --rig qube-servo-2 --params runs/my_qube/params.toml --tolerance runs/my_qube/tolerance.toml \\
+  ripjax optimize --rig srv02-rotpen --params runs/my_srv02/params.toml --tolerance runs/my_srv02/tolerance.toml \\
       --method cmaes --evaluations 41 --out runs/robust_on_mine.json
 
 Logs: CSV with the header t,u,x1,x2 (s, V held over the sample that starts at t, rad as the encoders read them:
@@ -29,7 +29,7 @@ converge writes nothing (exit 2)."""
 
 
 def add_arguments(p) -> None:
-    p.add_argument("logs", nargs="+", metavar="LOG", help="log files (CSV: t,u,x1,x2; .csv.gz too)")
+    p.add_argument("logs", nargs="*", metavar="LOG", help="log files (CSV: t,u,x1,x2; .csv.gz too); one or more")
     add_params(p)
     p.add_argument("--fit", metavar="KEYS", default=None,
                    help="comma-separated raw parameters to free (default: all of the template's model keys "
@@ -67,6 +67,8 @@ def run(args) -> int:
     from ..viz.identify_plots import plot_fit
     from .feedback import note
 
+    if not args.logs:
+        raise CLIError("give one or more LOG files (CSV: t,u,x1,x2; docs/identify.md)")
     keys = parse_fit_keys(args.fit)
     check_out_folder(args.out, args.force)
     template = load_params(args)
