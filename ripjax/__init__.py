@@ -9,7 +9,7 @@ Modules are named after the paper's steps: :mod:`~ripjax.params` (Table 1), :mod
 their module, and with it JAX, on first use (about 1-3 s, JAX's own import); no matplotlib, no Bokeh;
 JAX's configuration is left alone;
 ``ripjax.plots``, ``ripjax.animate``, ``ripjax.report`` (from :mod:`ripjax.viz`) and ``ripjax.viz``,
-``ripjax.search``, ``ripjax.paper``, ``ripjax.design`` are imported on first use.
+``ripjax.search``, ``ripjax.paper``, ``ripjax.identify``, ``ripjax.design`` are imported on first use.
 """
 
 import sys as _sys
@@ -85,6 +85,7 @@ _LAZY = {
     "viz": "ripjax.viz",
     "search": "ripjax.search",
     "paper": "ripjax.paper",
+    "identify": "ripjax.identify",
     "design": "ripjax.design",
     "metrics": "ripjax.metrics",
     "closed_loop": "ripjax.closed_loop",
