@@ -373,3 +373,20 @@ def test_the_reference_and_the_counts_may_start_with_a_minus():
     argv = normalise_argv(["export", "--x-ref", "-0.1,0,0,0", "--counts-at-zero", "-5,-1024", "--out", "x"])
     args = build_parser().parse_args(argv)
     assert args.x_ref == (-0.1, 0.0, 0.0, 0.0) and args.counts_at_zero == (-5, -1024)
+
+
+def test_the_worked_examples_c_is_what_export_makes_of_its_fit_and_design(tmp_path):
+    """``examples/identify/controller/`` (the exported C of the robust design on the fitted SRV02) is what its
+    recorded command makes of the committed fit and design now."""
+    import shlex
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    folder = root / "examples" / "identify" / "controller"
+    argv = shlex.split(json.loads((folder / "run.json").read_text())["command"])[1:]
+    argv[argv.index("--out") + 1] = str(tmp_path / "c")
+    r = run_captured(argv, cwd=root)
+    assert r.returncode == 0, r.stderr
+    same_version = lambda text: re.sub(r"exported by ripjax \S+ ", "exported by ripjax V ", text)  # noqa: E731
+    for name in ("ripjax_controller.c", "ripjax_controller.h"):
+        assert same_version((tmp_path / "c" / name).read_text()) == same_version((folder / name).read_text()), name
