@@ -128,6 +128,13 @@ def test_the_fits_jacobian_equals_central_differences(rt):
 def test_identify_recovers_the_plant_and_writes_what_it_says(rt):
     d, _, fit = rt
     assert fit.returncode == 0, fit.stderr
+    # simulate --log: the rig's encoder readings and held voltage at its samples, as the trajectory CSV has them
+    log = read_log(d / "sim" / "log_C2.csv")
+    rows = [r.split(",") for r in (d / "sim" / "trajectory_C2.csv").read_text().splitlines()]
+    head = rows[0]
+    rows = [r for r in rows[1:] if r[head.index("theta1_rad")]]  # the sample rows
+    for col, got in (("theta1_rad", log.x1), ("theta2_rad", log.x2), ("u_V", log.u), ("t_s", log.t)):
+        np.testing.assert_allclose(got, [float(r[head.index(col)]) for r in rows], rtol=1e-9, atol=1e-12)
     out = d / "fit"
     assert sorted(p.name for p in out.iterdir()) == ["fit.json", "fit.png", "params.toml", "run.json",
                                                      "tolerance.toml"]
