@@ -5,6 +5,7 @@ evaluation budgets, three seeds, held-out scores against wall-clock (compilation
         --seeds 0 1 2 --n-train 256 --evaluations 121 --gradient-steps 40 --n-heldout 2048 --rig-states 32
     python experiments/gradient_vs_cma.py --report-only      # figures and table from the stored runs
     python experiments/gradient_vs_cma.py --estimators       # the gradient-estimator study (bias/variance)
+    python experiments/gradient_vs_cma.py --population-cost  # one vmapped step of P members against P
 
 Every method of a setting gets the same training states (Sobol seed 1, ``--n-train``), the same start (C2)
 and the same budget of ``--evaluations`` evaluation equivalents (one = one rollout of every training state;
@@ -74,23 +75,13 @@ class HeldOut:
         return self.cache[key]
 
 
-def run_ideal(name, seed, args, method):
+def run_cmaes(problem, theta0, held, seed, args, t0, name):
+    """CMA-ES from ``theta0`` (sigma0 0.5, 8 a generation, seed ``seed + 1``) on ``problem``'s hard score for
+    ``args.evaluations``; the curve of the best candidate's training and held-out scores."""
     import numpy as np
 
     from ripjax.search.driver import CMASampler, ZerothState, run_zeroth_order
-    from ripjax.search.gradient import IdealProblem, hard_objective, initial_theta
-    from ripjax.search.problem import sobol_states
 
-    t0 = time.perf_counter()  # the wall-clock of either method starts here: states, compilation and all
-    s = ideal_settings(name, args.n_train, seed)
-    V = sobol_states(args.n_heldout, s.region, seed=0)
-    out = {}
-    problem = IdealProblem(s, validate=False)
-    if method == "hybrid":
-        return _ideal_hybrid(name, seed, args, s, problem, V, t0)
-    # CMA-ES from C2 on the hard training fraction
-    held = HeldOut(lambda th: hard_objective(problem.gain(th), V, s))
-    theta0 = initial_theta("C2", seed, s.box)
     state = ZerothState.start(theta0, problem.score(theta0), time.perf_counter() - t0)
     curve = [{"wall_s": state.wall_s, "evals": 1, "train": state.score, "heldout": held(theta0)}]
 
@@ -101,10 +92,25 @@ def run_ideal(name, seed, args, method):
 
     state, _ = run_zeroth_order(problem, CMASampler(theta0, 0.5, 8, seed + 1), state, evaluations=args.evaluations,
                                 record=rec)
-    out["cmaes"] = {"curve": curve, "theta": np.asarray(state.theta).tolist(), "final_train": state.score}
     print(f"  {name} seed {seed} cmaes: {state.evals} evals, {state.wall_s:.1f} s, train {state.score:.4f}, "
           f"held-out {curve[-1]['heldout']:.4f}", flush=True)
-    return out["cmaes"]
+    return {"curve": curve, "theta": np.asarray(state.theta).tolist(), "final_train": state.score}
+
+
+def run_ideal(name, seed, args, method):
+
+    from ripjax.search.gradient import IdealProblem, hard_objective, initial_theta
+    from ripjax.search.problem import sobol_states
+
+    t0 = time.perf_counter()  # the wall-clock of either method starts here: states, compilation and all
+    s = ideal_settings(name, args.n_train, seed)
+    V = sobol_states(args.n_heldout, s.region, seed=0)
+    problem = IdealProblem(s, validate=False)
+    if method == "hybrid":
+        return _ideal_hybrid(name, seed, args, s, problem, V, t0)
+    # CMA-ES from C2 on the hard training fraction
+    held = HeldOut(lambda th: hard_objective(problem.gain(th), V, s))
+    return run_cmaes(problem, initial_theta("C2", seed, s.box), held, seed, args, t0, name)
 
 
 def _ideal_hybrid(name, seed, args, s, problem, V, t0):
@@ -135,41 +141,26 @@ def _ideal_hybrid(name, seed, args, s, problem, V, t0):
 
 
 def run_rig(seed, args, method):
-    import numpy as np
 
     import ripjax
-    from ripjax.rig import DEFAULT_RIG, _default_states, sample_plants
-    from ripjax.search.driver import CMASampler, ZerothState, run_zeroth_order
+    from ripjax.rig import DEFAULT_RIG, sample_plants
     from ripjax.search.robust import RigProblem
     from ripjax.search.space import poles_to_theta
+    from ripjax.states import sobol_states
 
     tol = DEFAULT_RIG.tolerance_map()
     plants = sample_plants(args.rig_plants, tol, seed=100)
-    X = _default_states(args.rig_states, seed=1)
-    hp, hX = sample_plants(8, tol, seed=0), _default_states(max(64, args.n_heldout // 4), seed=0)
+    X = sobol_states(args.rig_states, seed=1)
+    hp, hX = sample_plants(8, tol, seed=0), sobol_states(max(64, args.n_heldout // 4), seed=0)
     theta0 = poles_to_theta(ripjax.C2)
     n_grad = max(8, args.rig_states // 4)
-    out = {}
     t0 = time.perf_counter()
     problem = RigProblem(X, plants)
     hold = RigProblem(hX, hp)
     held = HeldOut(lambda th: hold.score(th)[0])
     if method == "hybrid":
         return _rig_hybrid(seed, args, X, plants, problem, held, theta0, n_grad, t0)
-    state = ZerothState.start(theta0, problem.score(theta0), time.perf_counter() - t0)
-    curve = [{"wall_s": state.wall_s, "evals": 1, "train": state.score, "heldout": held(theta0)}]
-
-    def rec(st):
-        e = {"wall_s": st.wall_s, "evals": st.evals, "train": st.score, "heldout": held(st.theta)}
-        curve.append(e)
-        return e
-
-    state, _ = run_zeroth_order(problem, CMASampler(theta0, 0.5, 8, seed + 1), state, evaluations=args.evaluations,
-                                record=rec)
-    out["cmaes"] = {"curve": curve, "theta": np.asarray(state.theta).tolist(), "final_train": state.score}
-    print(f"  rig seed {seed} cmaes: {state.evals} evals, {state.wall_s:.1f} s, train {state.score:.4f}, "
-          f"held-out {curve[-1]['heldout']:.4f}", flush=True)
-    return out["cmaes"]
+    return run_cmaes(problem, theta0, held, seed, args, t0, "rig")
 
 
 def _rig_hybrid(seed, args, X, plants, problem, held, theta0, n_grad, t0):
@@ -378,6 +369,42 @@ def estimators(args):
     print(f"wrote {SDIR / 'gradient_estimators.json'}")
 
 
+def population_cost(args):
+    """Direction (a): the seconds of one vmapped population step (P members x 64 states each) against P,
+    interleaved rounds after compilation, on the ideal loop (1024 training states)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from ripjax.search.gradient import IdealProblem, initial_theta
+    from ripjax.search.population import member_batches, population_value_and_grad
+
+    s = ideal_settings("ideal", 1024, 0)
+    pr = IdealProblem(s, validate=False)
+    vg = population_value_and_grad(s)
+    th0 = initial_theta("C2", 0)
+    temps = np.asarray(s.schedule(0), float)
+    sizes, compile_s, times = (1, 4, 16), {}, {p: [] for p in (1, 4, 16)}
+
+    def call(P, k):
+        th = jnp.asarray(np.tile(th0, (P, 1)), pr.dtype)
+        idx = jnp.asarray(member_batches(1024, 64, 0, range(P), k))
+        t0 = time.perf_counter()
+        jax.block_until_ready(vg(th, jnp.asarray(np.tile(temps, (P, 1)), pr.dtype), idx, pr.X))
+        return time.perf_counter() - t0
+
+    for P in sizes:
+        compile_s[P] = call(P, 0)
+    for k in range(1, 6):
+        for P in sizes:
+            times[P].append(call(P, k))
+    res = {"command": "python experiments/gradient_vs_cma.py --population-cost", "machine": _machine(),
+           "batch_per_member": 64, "first_call_s": compile_s,
+           "step_s_median": {P: float(np.median(v)) for P, v in times.items()}, "step_s": times}
+    _write(SDIR / "population_cost.json", json.dumps(res, indent=1))
+    print(json.dumps(res, indent=1))
+
+
 def _machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores shared, load {os.getloadavg()[0]:.1f} at the start"
 
@@ -397,6 +424,7 @@ def main(argv=None) -> int:
                     help="run one method of one seed in this process and write its JSON to OUT (internal)")
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--estimators", action="store_true")
+    ap.add_argument("--population-cost", action="store_true")
     args = ap.parse_args(argv)
     import jax
 
@@ -404,6 +432,9 @@ def main(argv=None) -> int:
     SDIR.mkdir(parents=True, exist_ok=True)
     if args.estimators:
         estimators(args)
+        return 0
+    if args.population_cost:
+        population_cost(args)
         return 0
     if args.one:
         name, seed, method, dest = args.one

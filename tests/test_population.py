@@ -118,6 +118,18 @@ def test_optimize_defaults_to_the_hybrid_within_its_evaluations(here, capsys):
     assert r["method"].startswith("hybrid") and r["evals"] <= 33 and r["gradient_steps"] == 3
     assert r["train_hard"] >= r["gradient_train_hard"] >= r["start_train_hard"]
     assert "chosen: the best of 3 gradient steps then CMA-ES" in out
-    assert run_here(["optimize", "--steps", "2", "--n-train", "16", "--n-validation", "32", "--t-final",
-                     str(WIRING_T), "--float32", "--out", "g.json"]) == 0  # the gradient's own option: gradient
-    assert json.loads((here / "g.json").read_text())["method"].startswith("gradient")
+
+
+@pytest.mark.parametrize("argv, method", [([], "hybrid"), (["--steps", "2"], "gradient"), (["--lr", "0.1"], "gradient"),
+                                          (["--resume"], "gradient"), (["--method", "cmaes"], "cmaes"),
+                                          (["--rig", "default"], "cmaes")])
+def test_the_default_method_and_the_gradients_own_options(argv, method):
+    import argparse
+
+    from ripjax.cli.optimize import add_arguments, resolve_budget
+
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    args = p.parse_args([*argv, "--out", "r.json"])
+    resolve_budget(args, rig=args.rig is not None)
+    assert args.method == method

@@ -5,7 +5,9 @@ The public face (each name imported on first use): the design space
 (:class:`~ripjax.search.problem.RegionBox`, :func:`~ripjax.search.problem.sobol_states`) and measures of a
 result, the driver (:func:`~ripjax.search.driver.run_gradient`, :func:`~ripjax.search.driver.run_zeroth_order`,
 :class:`~ripjax.search.driver.SearchState`), the searches (:func:`~ripjax.search.gradient.run_search` on
-the ideal loop, :func:`~ripjax.search.baselines.run_baseline`, :func:`~ripjax.search.robust.run_robust_gradient`
+the ideal loop, :func:`~ripjax.search.hybrid.run_hybrid` (the default: gradient first, CMA-ES to finish),
+:func:`~ripjax.search.population.run_population`, :func:`~ripjax.search.baselines.run_baseline`,
+:func:`~ripjax.search.robust.run_robust_gradient`
 and :func:`~ripjax.search.robust.run_robust_cmaes` on the rig) and the objective's pieces the benchmarks
 time (:func:`~ripjax.search.gradient.make_value_and_grad`, :func:`~ripjax.search.surrogate.surrogate_batch`).
 Anything else is imported from its module.
@@ -23,6 +25,8 @@ _NAMES = {
     **dict.fromkeys(["SearchSettings", "IdealProblem", "run_search", "checkpoint_path", "initial_theta",
                      "gain_from_theta", "make_value_and_grad", "robust_mean_gradient", "hard_scores"], "gradient"),
     **dict.fromkeys(["run_baseline", "METHODS"], "baselines"),
+    **dict.fromkeys(["PopulationConfig", "run_population", "run_members"], "population"),
+    **dict.fromkeys(["HybridConfig", "run_hybrid"], "hybrid"),
     **dict.fromkeys(["PlantAggregate", "DEFAULT_AGGREGATE", "RigProblem", "make_rig_value_and_grad",
                      "rig_caught_per_plant", "run_robust_gradient", "run_robust_cmaes"], "robust"),
     **dict.fromkeys(["verify_boundary", "numpy_rk4_outcomes"], "verify"),

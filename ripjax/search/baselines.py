@@ -94,8 +94,5 @@ def run_baseline(method: str, settings: SearchSettings, budget_s: float | None =
         "history": state.history,
     }
     if final_measures:
-        if progress:
-            print(f"{method}: measuring the result on {s.n_validation} validation states, reaches and settling",
-                  file=sys.stderr, flush=True)
-        result["measures"] = problem.measures(K)
+        result["measures"] = problem.announced_measures(K, progress, method)
     return result

@@ -327,6 +327,13 @@ class IdealProblem:
         grad, (sur, _) = self.vg(theta, *(jnp.asarray(v, self.dtype) for v in temperatures))
         return grad, sur
 
+    def announced_measures(self, K, progress: bool, who: str = "optimize") -> dict:
+        """:meth:`measures` of ``K``, with one line on stderr first when ``progress``."""
+        if progress:
+            print(f"{who}: measuring the result on {self.settings.n_validation} validation states, reaches and "
+                  "settling", file=sys.stderr, flush=True)
+        return self.measures(K)
+
     def measures(self, K) -> dict:
         s = self.settings
         return measures(K, u_max=s.u_max, params=s.params, n_validation=s.n_validation, region=s.region,

@@ -180,8 +180,5 @@ def run_hybrid(settings: SearchSettings, config: HybridConfig = DEFAULT_HYBRID, 
         "history": history,
     }
     if final_measures:
-        if progress:
-            print(f"optimize: measuring the result on {s.n_validation} validation states, reaches and settling",
-                  file=sys.stderr, flush=True)
-        result["measures"] = problem.measures(K)
+        result["measures"] = problem.announced_measures(K, progress)
     return result

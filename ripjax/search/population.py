@@ -258,8 +258,5 @@ def run_population(settings: SearchSettings, config: PopulationConfig = DEFAULT_
                         + len(run["history"]) * config.members * s.n_train},
     }
     if final_measures:
-        if progress:
-            print(f"optimize: measuring the result on {s.n_validation} validation states, reaches and settling",
-                  file=sys.stderr, flush=True)
-        result["measures"] = problem.measures(K)
+        result["measures"] = problem.announced_measures(K, progress)
     return result

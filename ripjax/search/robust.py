@@ -41,7 +41,7 @@ from ..closed_loop import make_loop
 from ..errors import InputError
 from ..linearize import linearize
 from ..params import PAPER_PARAMS
-from ..rig import DEFAULT_RIG, RigProfile, _rig_consts, _rig_rollout, rig_verdicts
+from ..rig import DEFAULT_RIG, RigProfile, rig_constants, rig_rollout, rig_verdicts
 from .driver import CMASampler, SearchState, Step, ZerothState, run_gradient, run_zeroth_order
 from .gradient import gain_from_theta
 from .space import DEFAULT_BOX
@@ -113,7 +113,7 @@ def _rig_grad(theta, X, plants, rc, tau, softness, width, clip_q, nominal=PAPER_
         loop = make_loop(K, dt=dt, u_max=u_max, sat_width=width, dtype=X.dtype)
 
         def one(p, x):
-            out = _rig_rollout(dataclasses.replace(loop, params=p), rc, x, n_samples, n_sub, delay,
+            out = rig_rollout(dataclasses.replace(loop, params=p), rc, x, n_samples, n_sub, delay,
                                freeze_angle=config.fall_angle, reduction=red)
             return success_probability(out.soft_mp, config.threshold, tau) * settled_probability(
                 out.x_final, loop.x_ref, softness)
@@ -152,7 +152,7 @@ def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final
     X = _checks.states("X", X, dtype).reshape(-1, 4)
     _n_plants(plants)  # a batch of plants, or a one-line error
     plants = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), plants)
-    rc = _rig_consts(rig, dtype)
+    rc = rig_constants(rig, dtype)
     nominal_d = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), nominal)
     clip_q = jnp.asarray(1.0 if grad_clip_quantile is None else grad_clip_quantile, dtype)
     static = dict(n_samples=n // n_sub, n_sub=n_sub, delay=rig.delay, dt=float(dt), u_max=float(rig.u_max),
