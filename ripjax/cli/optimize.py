@@ -1,4 +1,5 @@
-"""``ripjax optimize``: the gradient pole search from the command line (see :mod:`ripjax.search`).
+"""``ripjax optimize``: the pole search from the command line (see :mod:`ripjax.search`; by default the hybrid of
+:mod:`ripjax.search.hybrid`).
 
 The result file ``--out FILE.json`` and its checkpoint ``FILE.ckpt.json`` have one writer at a time
 (the lock ``FILE.json.lock``); both are written atomically (write, then rename).
@@ -42,8 +43,10 @@ from .output import FileLock, WriteError, check_out_parent, make_parents, remove
 __all__ = ["NAME", "HELP", "EPILOG", "add_arguments", "run", "parse_init", "parse_u_max", "format_result_poles"]
 
 NAME = "optimize"
-HELP = "search for poles that catch the pendulum from farther away (gradient ascent through the simulator)"
+HELP = ("search for poles that catch the pendulum from farther away (by default gradient ascent through the "
+        "simulator, then CMA-ES)")
 EPILOG = """examples:
+  ripjax optimize --init C2 --u-max none --out runs/caught.json --float32    # the hybrid, 97 evaluations
   ripjax optimize --init C2 --u-max none --steps 80 --seed 0 --out runs/unsat.json --float32
   ripjax optimize --init C2 --u-max 10 --steps 80 --seed 0 --out runs/sat10.json --float32
   ripjax optimize --init "-3,-4,-2+1j,-2-1j" --box -30 -2 20 --arm-limit 6.3 --params my_rig.toml --out runs/mine.json
@@ -51,8 +54,12 @@ EPILOG = """examples:
   ripjax optimize --init C2 --method cmaes --evaluations 97 --out runs/cmaes.json --float32
   ripjax optimize --rig default --init C2 --method cmaes --evaluations 41 --plants 4 --out runs/rig.json --float32
 
+The default --method hybrid (the ideal loop): 60 Adam steps, each on 64 fresh training states, then
+CMA-ES (sigma 0.15) from the best iterate, within --evaluations evaluation equivalents (one = a rollout
+of every training state; a gradient rollout counts 4; the gradient phase takes at most half).  Giving
+--steps, --lr, --resume, --checkpoint-every or --eval-every without --method selects --method gradient.
 Budgets are counts, so a command gives the same result on every machine: --steps Adam steps for
---method gradient, --evaluations scored candidates for cmaes and random (the start, then whole
+--method gradient, --evaluations scored candidates for hybrid, cmaes and random (the start, then whole
 generations of 8).  --budget SECONDS is an optional wall-clock cap on top; it does not count the
 first step or evaluation (which compiles), and a run it stops says so.  A result no better than its
 start is reported with a warning (and "improved": false in the file).
@@ -475,13 +482,14 @@ def _rig_search(args, rig, theta0, init, n_train, n_validation, out: Path) -> di
     import jax
     import numpy as np
 
-    from ..rig import _default_states, rig_measures, sample_plants
+    from ..rig import rig_measures, sample_plants
     from ..search.checkpoint import write_json_atomic
     from ..search.robust import run_robust_cmaes, run_robust_gradient
     from ..search.space import theta_to_poles
+    from ..states import sobol_states
     from .output import command_line, precision
 
-    X = _default_states(n_train, seed=1)
+    X = sobol_states(n_train, seed=1)
     nominal = load_params(args)  # the plant K is designed on; the training plants are drawn around it
     plants = sample_plants(args.plants, rig.tolerance_map(), seed=args.plant_seed, nominal=nominal)
     if enabled(args):
