@@ -189,10 +189,9 @@ def py_module(spec, tmp_path_factory):
     return _load_python(spec, tmp_path_factory.mktemp("py_export"), "rip_py")
 
 
-def test_the_python_module_gives_the_same_voltages(py_module, c_lib, spec, trace, counts):
+def test_the_python_module_gives_the_same_voltages(py_module, spec, trace, counts):
     u = _run_counts(py_module.Controller, counts)
     assert np.abs(u - trace.u_command).max() <= TOL_V
-    assert np.array_equal(u, _run_counts(lambda: CController(c_lib), counts))  # the same operations: the same bits
     assert py_module.K == spec.K and py_module.TS == RIG.Ts and py_module.U_MAX == RIG.u_max
     assert py_module.Q == RIG.q and py_module.A == RIG.a and py_module.COUNTS_AT_ZERO == ZERO
 
@@ -206,17 +205,30 @@ def _load_python(spec, folder, name):
     return module
 
 
-def test_without_a_voltage_limit_nothing_is_clipped_in_any_format(tmp_path):
-    spec = design_controller("C2", rig=RIG.replace(u_max=math.inf, delay=True))
+NO_LIMIT = RIG.replace(u_max=math.inf, delay=True)
+RANDOM_COUNTS = np.random.default_rng(0).integers(-300, 300, size=(1, 200, 2))  # up to 0.9 rad: tens of volts
+
+
+def test_without_a_voltage_limit_nothing_is_clipped(tmp_path):
+    spec = design_controller("C2", rig=NO_LIMIT)
     assert spec.u_max is None and spec.delay
-    lib = compile_c(spec, tmp_path)  # -Werror: no unused limit left behind
     py = _load_python(spec, tmp_path, "rip_py")
     code = re.sub(r"/\*.*?\*/", "", "".join(export_files(spec, "c").values()), flags=re.DOTALL)
     assert py.U_MAX is None and "U_MAX" not in code
-    counts = np.random.default_rng(0).integers(-300, 300, size=(1, 200, 2))  # up to 0.9 rad: tens of volts
-    u = _run_counts(py.Controller, counts)
-    assert np.abs(u).max() > 20 and np.array_equal(u, _run_counts(lambda: CController(lib), counts))
+    assert np.abs(_run_counts(py.Controller, RANDOM_COUNTS)).max() > 20
     assert json.loads(spec_to_json(spec))["u_max"] is None and spec_from_json(spec_to_json(spec)) == spec
+
+
+def test_without_a_voltage_limit_the_c_compiles_and_gives_the_pythons_bits(tmp_path):
+    spec = design_controller("C2", rig=NO_LIMIT)
+    lib = compile_c(spec, tmp_path)  # -Werror: no unused limit left behind
+    py = _load_python(spec, tmp_path, "rip_py")
+    u_c = _run_counts(lambda: CController(lib), RANDOM_COUNTS)
+    assert np.array_equal(_run_counts(py.Controller, RANDOM_COUNTS), u_c)
+
+
+def test_the_python_module_and_the_c_give_the_same_bits(py_module, c_lib, counts):
+    assert np.array_equal(_run_counts(py_module.Controller, counts), _run_counts(lambda: CController(c_lib), counts))
 
 
 def test_the_python_module_imports_nothing(spec):
