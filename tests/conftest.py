@@ -218,7 +218,7 @@ SLOW_TESTS = {
     "test_export.py": {"test_the_sequences_exercise_both_clips_and_the_filter",  # these share the rig trace (4 s)
         "test_the_compiled_c_gives_ripjaxs_voltages_on_ripjaxs_counts",
         "test_init_starts_the_rate_filter_again_from_rest", "test_the_compiled_c_runs_the_rig_loop",
-        "test_the_python_module_gives_the_same_voltages",
+        "test_the_python_module_gives_the_same_voltages", "test_the_python_module_and_the_c_give_the_same_bits",
         "test_octave_runs_the_matlab_function_to_the_same_voltages",
         "test_the_linear_model_of_the_sampled_loop_follows_the_rig_loop"},
     "test_first_day.py": {"test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_caught",
