@@ -12,6 +12,7 @@ Stages (all by default):
   recovery  every plant: errors of a, b, c, m g L, Km, Be, Bp; |error| <= 3 sigma coverage over every estimate
   timing    `ripjax identify` on one 30 s log in a fresh process (the 60 s target)
   compare   the gradient fit against CMA-ES on the same residual and start, CMA-ES given 10x the fit's wall-clock
+  paper     the same recovery on the paper's model (10 plants within +-20 % of Table 1, Kf included)
   robust    the end-to-end check: a robust design (ripjax optimize --rig, CMA-ES, a small evaluation budget) on the
             identified plant and one on the true plant, both measured on the true plant's rig
 
@@ -177,6 +178,26 @@ def figure(per: dict, path: Path) -> None:
     fig.savefig(path, dpi=130)
 
 
+def stage_paper(n: int) -> dict:
+    """The same recovery on the paper's model at Table 1 (its seven keys but g drawn within +-20 %, Kf included)."""
+    from ripjax import PAPER_PARAMS
+
+    rng = np.random.default_rng(300)
+    rows = []
+    for i in range(n):
+        true = PAPER_PARAMS.replace(**{k: float(getattr(PAPER_PARAMS, k)) * rng.uniform(1 - SPREAD, 1 + SPREAD)
+                                       for k in ("m", "r", "L", "Je", "Be", "Km", "Kf")})
+        e = excitation(PAPER_PARAMS, Ts=RIG.Ts, t_chirp=17.0, t_pump=3.0, t_free=10.0)
+        r = fit(rig_log(true, e.t, e.u, rig=RIG, name=f"paper plant {i}"), PAPER_PARAMS.replace(m=true.m))
+        rows.append({"plant": i, "true": true.to_dict(), "fit": errors(r, true), "iterations": r.iterations,
+                     "wall_s": r.wall_s})
+        print(f"paper plant {i}: {r.iterations} iterations", flush=True)
+    zs = [v["z"] for r in rows for v in r["fit"].values()]
+    keys = rows[0]["fit"].keys()
+    return {"plants": n, "max_abs_rel_error": {k: max(abs(r["fit"][k]["rel_error"]) for r in rows) for k in keys},
+            "coverage_3sigma": float(np.mean(np.abs(zs) <= 3)), "estimates": len(zs), "rows": rows}
+
+
 def stage_timing(out: Path) -> dict:
     """`ripjax identify` on one 30 s log in a fresh process: wall-clock including the start-up and compilation."""
     preset = PRESETS[0]
@@ -280,7 +301,7 @@ def stage_robust(out: Path, evaluations: int, plants: int, n_train: int) -> dict
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--plants", type=int, default=20)
-    ap.add_argument("--stage", choices=("all", "recovery", "timing", "compare", "robust"), default="all")
+    ap.add_argument("--stage", choices=("all", "recovery", "paper", "timing", "compare", "robust"), default="all")
     ap.add_argument("--evaluations", type=int, default=17)
     ap.add_argument("--robust-plants", type=int, default=8)
     ap.add_argument("--n-train", type=int, default=64)
@@ -308,6 +329,9 @@ def main(argv=None) -> int:
         per = json.loads((out / "recovery.json").read_text())
         summary["recovery"] = summarise(per)
         figure(per, out / "recovery.png")
+    if args.stage in ("all", "paper"):
+        summary["paper_model"] = stage_paper(min(args.plants, 10))
+        save("paper")
     if args.stage in ("all", "timing"):
         summary["timing"] = stage_timing(out)
         save("timing")
@@ -320,6 +344,11 @@ def main(argv=None) -> int:
     summary_path.write_text(json.dumps(summary, indent=1) + "\n")
     if "recovery" in summary:
         extra = {}
+        if "paper_model" in summary:
+            pm = summary["paper_model"]
+            worst = ", ".join(f"{k} {100 * v:.3f} %" for k, v in pm["max_abs_rel_error"].items())
+            extra[f"the paper's model, {pm['plants']} plants within ±20 % of Table 1"] = (
+                f"max |error| {worst}; 3σ coverage {100 * pm['coverage_3sigma']:.1f} % of {pm['estimates']}")
         if "timing" in summary:
             wall = summary["timing"]["wall_s"]
             extra["ripjax identify on one 30 s log (fresh process, empty cache)"] = f"{wall:.1f} s (target < 60 s)"
