@@ -333,11 +333,12 @@ def test_8_a_non_stabilising_lqr_gain_is_refused(here, capsys):
 # ---------------------------------------------------------------- 9. SIGTERM during optimize exits 143, as elsewhere
 
 @pytest.mark.parametrize("where, argv", [
-    ("ripjax.search.gradient.run_search", []),
+    ("ripjax.search.hybrid.run_hybrid", []),
+    ("ripjax.search.gradient.run_search", ["--method", "gradient"]),
     ("ripjax.search.baselines.run_baseline", ["--method", "cmaes"]),
     ("ripjax.search.robust.run_robust_gradient", ["--rig", "default", "--method", "gradient"]),
     ("ripjax.search.robust.run_robust_cmaes", ["--rig", "default", "--method", "cmaes"]),
-], ids=["ideal", "ideal-cmaes", "rig-gradient", "rig-cmaes"])
+], ids=["ideal", "ideal-gradient", "ideal-cmaes", "rig-gradient", "rig-cmaes"])
 def test_9_sigterm_during_optimize_exits_143(where, argv, here, capsys, monkeypatch):
     """A real SIGTERM, delivered while the search runs (the search itself replaced by a wait for it)."""
     import importlib
