@@ -48,8 +48,9 @@ import numpy as np  # noqa: E402
 
 import ripjax  # noqa: E402
 from ripjax.params import PAPER_PARAMS, load_params  # noqa: E402
-from ripjax.rig import DEFAULT_RIG, _default_states, load_rig, rig_measures, sample_plants  # noqa: E402
+from ripjax.rig import DEFAULT_RIG, load_rig, rig_measures, sample_plants  # noqa: E402
 from ripjax.search.space import poles_to_theta, theta_to_poles  # noqa: E402
+from ripjax.states import sobol_states  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "furuta"
@@ -119,7 +120,7 @@ def stage_search(args) -> dict:
         if args.only and name not in args.only:
             continue
         t0 = time.perf_counter()
-        X = _default_states(_size(args, "rig_states"), seed=1)
+        X = sobol_states(_size(args, "rig_states"), seed=1)
         plants = sample_plants(_size(args, "plants"), rig.tolerance_map(), seed=100, nominal=nominal)
         r = run_robust_cmaes(np.asarray(theta0, float), X, plants, None, rig,
                              evaluations=_size(args, "rig_evaluations"),

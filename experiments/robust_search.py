@@ -37,7 +37,6 @@ import numpy as np  # noqa: E402
 import ripjax  # noqa: E402
 from ripjax.rig import (  # noqa: E402
     DEFAULT_RIG,
-    _default_states,
     rig_measures,
     rig_sensitivity,
     rig_simulate,
@@ -45,6 +44,7 @@ from ripjax.rig import (  # noqa: E402
 )
 from ripjax.search.robust import DEFAULT_AGGREGATE, run_robust_cmaes, run_robust_gradient  # noqa: E402
 from ripjax.search.space import poles_to_theta, theta_to_poles  # noqa: E402
+from ripjax.states import sobol_states  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 HELD_OUT = {"M": 16, "seed": 0, "n_states": 4096}
@@ -145,7 +145,7 @@ def main(argv=None):
     if a.measures_only:
         return
 
-    X = _default_states(a.states, seed=1)
+    X = sobol_states(a.states, seed=1)
     plants = sample_plants(a.plants, DEFAULT_RIG.tolerance, seed=100)
     theta0 = poles_to_theta(ripjax.C2)
     grad = run_robust_gradient(theta0, X, plants, a.budget, steps=a.steps, lr=a.lr, X_grad=X[: a.grad_states],

@@ -52,14 +52,16 @@ import numpy as np
 
 from . import _checks
 from . import sharding as _sharding
-from .closed_loop import FREEZE_ANGLE, HELD, OutcomeReduction, make_loop, scan_step, smooth_clip
+from .closed_loop import FREEZE_ANGLE, HELD, OutcomeReduction, make_loop, scan_step
 from .errors import InputError
 from .metrics import DEFAULT_SETTLE, SettleTolerance, Verdicts, settled_mask, verdicts
 from .model import accelerations, model_constants
 from .params import FURUTA_KEYS, PAPER_PARAMS, Params, model_keys
+from .states import sobol_states
 
 __all__ = ["RigProfile", "DEFAULT_RIG", "load_rig", "sample_plants", "quantise", "rig_verdicts", "rig_simulate",
-           "rig_measures", "rig_sensitivity", "rig_trace", "RigTrace", "TOLERANT_FIELDS", "check_rig", "RIG_LIMITS"]
+           "rig_rollout", "rig_constants", "HeldInput", "rig_measures", "rig_sensitivity", "rig_trace", "RigTrace",
+           "TOLERANT_FIELDS", "check_rig", "RIG_LIMITS"]
 
 TOLERANT_FIELDS = ("m", "r", "L", "Je", "Be", "Km", "Kf")
 """The plant parameters drawn within the tolerance (``g`` is exact) under the paper's model; the full model
@@ -362,9 +364,10 @@ def quantise(x, q):
     return x + jax.lax.stop_gradient(q * jnp.round(x / q) - x)
 
 
-class _HeldInput:
-    """The plant under a constant input ``u`` over one sample: the ``loop`` that :func:`step` and
-    :class:`OutcomeReduction` see (``rhs``, ``dt``, and ``control`` = the applied input)."""
+class HeldInput:
+    """The plant stage of the rig: the plant under a constant input ``u`` over one sample, the ``loop``
+    that :func:`~ripjax.closed_loop.step` and :class:`~ripjax.closed_loop.OutcomeReduction` see
+    (``rhs``, ``dt``, and ``control`` = the applied input)."""
 
     def __init__(self, u, dt):
         self.u, self.dt = u, dt
@@ -377,9 +380,15 @@ class _HeldInput:
         return x[2], x[3], x3dot, x4dot
 
 
-def _rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: bool = False,
-                 freeze_angle=FREEZE_ANGLE, reduction=None, trace: bool = False):
+def rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: bool = False,
+                freeze_angle=FREEZE_ANGLE, reduction=None, trace: bool = False):
     """One run of the sampled loop from ``x0`` (4,) for ``n_samples`` samples of ``n_sub`` RK4 steps.
+
+    The rig is the closed loop of :mod:`ripjax.closed_loop` with a controller stage in front of the plant:
+    at every sample the encoders quantise the angles (:func:`quantise`), a first-order filter estimates
+    the rates, and the loop's own control law (:meth:`~ripjax.closed_loop.ClosedLoop.control`, with its
+    clip or smooth corners) gives the voltage, held over the sample (:class:`HeldInput`) while the same
+    RK4 :func:`~ripjax.closed_loop.scan_step` integrates the plant.
 
     ``loop``: a :class:`~ripjax.closed_loop.ClosedLoop` (K, plant, x_ref, u_max, dt; its saturation mode is
     the hard clip or none); ``rig``: ``(Ts, q, a)`` arrays.  Returns an :class:`~ripjax.closed_loop.Outcome`
@@ -392,23 +401,17 @@ def _rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: 
     output and the input held over ``[t_k, t_{k+1})``: ``u_k``, or ``u_{k-1}`` with the delay).
     """
     Ts, q, a = rig
-    K, r = loop.K, loop.x_ref
     consts = model_constants(loop.params)
     dt = loop.dt
 
-    def law(th1, th2, v1, v2):
-        u = -(K[0] * (th1 - r[0]) + K[1] * (th2 - r[1]) + K[2] * (v1 - r[2]) + K[3] * (v2 - r[3]))
-        if loop.saturation == "none":
-            return u
-        if loop.saturation == "smooth":
-            return smooth_clip(u, loop.u_max, loop.sat_width)
-        return jnp.where(u > loop.u_max, loop.u_max, jnp.where(u < -loop.u_max, -loop.u_max, u))
+    def law(th1, th2, v1, v2):  # the one control law, on the measured state (encoders, filtered rates)
+        return loop.control((th1, th2, v1, v2))
 
     x = (x0[0], x0[1], x0[2], x0[3])
     th1_0, th2_0 = quantise(x0[0], q), quantise(x0[1], q)
     zero = jnp.zeros_like(x0[0])
     u0 = zero if delay else law(th1_0, th2_0, zero, zero)
-    reduction0 = OutcomeReduction(_HeldInput(u0, dt)) if reduction is None else reduction
+    reduction0 = OutcomeReduction(HeldInput(u0, dt)) if reduction is None else reduction
     ctrl = (th1_0, th2_0, zero, zero, zero)  # theta_{k-1} (x2), v_{k-1} (x2), u_{k-1}
     init = (x, jnp.abs(x0[1]) >= freeze_angle, jnp.asarray(0, jnp.int32), reduction0.init(x0), ctrl)
 
@@ -418,7 +421,7 @@ def _rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: 
         v1 = (1.0 - a) * w1 + a * (th1 - p1) / Ts
         v2 = (1.0 - a) * w2 + a * (th2 - p2) / Ts
         u_k = law(th1, th2, v1, v2)
-        held = _HeldInput(u_prev if delay else u_k, dt)
+        held = HeldInput(u_prev if delay else u_k, dt)
         red_k = OutcomeReduction(held) if reduction is None else reduction
 
         sub = scan_step(held, red_k, consts, freeze_angle, store)
@@ -454,13 +457,15 @@ def _rig_batch(loop, rig, x0, plants, n_samples, n_sub, delay, batched):
     giving leading axes (n, M); under ``loop.params`` otherwise, (n,)."""
     def one_state(x):
         if not batched:
-            return _rig_rollout(loop, rig, x, n_samples, n_sub, delay)
-        return jax.vmap(lambda p: _rig_rollout(dataclasses.replace(loop, params=p), rig, x, n_samples, n_sub,
+            return rig_rollout(loop, rig, x, n_samples, n_sub, delay)
+        return jax.vmap(lambda p: rig_rollout(dataclasses.replace(loop, params=p), rig, x, n_samples, n_sub,
                                                delay))(plants)
     return jax.vmap(one_state)(x0)
 
 
-def _rig_consts(rig: RigProfile, dtype):
+def rig_constants(rig: RigProfile, dtype):
+    """``(Ts, q, a)`` of ``rig`` as arrays of ``dtype``: the controller stage's numbers that
+    :func:`rig_rollout` takes (sample time, encoder step, rate-filter coefficient)."""
     return (jnp.asarray(rig.Ts, dtype), jnp.asarray(rig.q, dtype), jnp.asarray(rig.a, dtype))
 
 
@@ -498,7 +503,7 @@ def rig_verdicts(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER
     if arm_limit is not None:
         arm_limit = _checks.positive_float("arm_limit", arm_limit)
     loop, plants, x0, n, n_sub, batched = _prepare(K, x0, rig, params, t_final, dt, x_ref)
-    rc = _rig_consts(rig, loop.K.dtype)
+    rc = rig_constants(rig, loop.K.dtype)
     kernel = lambda xs: _rig_batch(loop, rc, xs, plants, n_samples=n // n_sub, n_sub=n_sub,  # noqa: E731
                                    delay=rig.delay, batched=batched)
     flat = x0.reshape(-1, 4)
@@ -519,7 +524,7 @@ def rig_verdicts(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER
 
 @jax.jit(static_argnames=("n_samples", "n_sub", "delay"))
 def _rig_traj(loop, rig, x0, n_samples, n_sub, delay):
-    return jax.vmap(lambda x: _rig_rollout(loop, rig, x, n_samples, n_sub, delay, store=True,
+    return jax.vmap(lambda x: rig_rollout(loop, rig, x, n_samples, n_sub, delay, store=True,
                                            freeze_angle=jnp.inf))(x0)
 
 
@@ -531,7 +536,7 @@ def rig_simulate(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER
         raise InputError("rig_simulate takes one plant; loop over the plants of sample_plants")
     loop, _, x0, n, n_sub, _ = _prepare(K, x0, rig, params, t_final, dt, x_ref)
     batch = x0.reshape(-1, 4)
-    _, xs = _rig_traj(loop, _rig_consts(rig, loop.K.dtype), batch, n_samples=n // n_sub, n_sub=n_sub,
+    _, xs = _rig_traj(loop, rig_constants(rig, loop.K.dtype), batch, n_samples=n // n_sub, n_sub=n_sub,
                       delay=rig.delay)
     xs = jnp.concatenate([batch[:, None], xs], axis=1)
     t = jnp.arange(n + 1, dtype=batch.dtype) * loop.dt
@@ -567,7 +572,7 @@ class RigTrace(NamedTuple):
 
 @jax.jit(static_argnames=("n_samples", "n_sub", "delay"))
 def _rig_trace_batch(loop, rig, x0, n_samples, n_sub, delay):
-    return jax.vmap(lambda x: _rig_rollout(loop, rig, x, n_samples, n_sub, delay, store=True,
+    return jax.vmap(lambda x: rig_rollout(loop, rig, x, n_samples, n_sub, delay, store=True,
                                            freeze_angle=jnp.inf, trace=True))(x0)
 
 
@@ -581,7 +586,7 @@ def rig_trace(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER_PA
     loop, _, x0, n, n_sub, _ = _prepare(K, x0, rig, params, t_final, dt, x_ref)
     batch = x0.reshape(-1, 4)
     S = n // n_sub
-    _, xs, (th1, th2, v1, v2, u_cmd, u_app) = _rig_trace_batch(loop, _rig_consts(rig, loop.K.dtype), batch,
+    _, xs, (th1, th2, v1, v2, u_cmd, u_app) = _rig_trace_batch(loop, rig_constants(rig, loop.K.dtype), batch,
                                                                n_samples=S, n_sub=n_sub, delay=rig.delay)
     lead = x0.shape[:-1]
     xs = np.concatenate([np.asarray(batch)[:, None], np.asarray(xs)], axis=1)
@@ -599,18 +604,6 @@ def rig_trace(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER_PA
     )
 
 
-def _default_states(n: int, seed: int = 0) -> np.ndarray:
-    """The search's validation box (``ripjax.search.problem.DEFAULT_REGION``), scrambled Sobol."""
-    from scipy.stats import qmc
-
-    lower = (-math.pi, -math.pi / 2, -5.0, -10.0)
-    upper = (math.pi, math.pi / 2, 5.0, 10.0)
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise InputError(f"the number of states must be a whole number >= 1, got {n!r}")
-    m = int(math.ceil(math.log2(n)))  # exactly n: the first n of the balanced 2**m (no silent rounding up)
-    return qmc.scale(qmc.Sobol(d=4, scramble=True, seed=seed).random_base2(m)[: int(n)], lower, upper)
-
-
 def rig_measures(K, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0, n_states: int = 4096, x0=None,
                  t_final=5.0, dt=1e-3, settle: SettleTolerance = DEFAULT_SETTLE, params: Params = PAPER_PARAMS) -> dict:
     """Robust measures of ``K`` (designed on the nominal plant): the caught fraction on the rig over ``M``
@@ -622,7 +615,7 @@ def rig_measures(K, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0
     if not isinstance(params, Params) or _is_batched(params):
         raise InputError("rig_measures: params must be one nominal plant (a ripjax.Params of scalars), got "
                          f"{type(params).__name__}{' (a batch)' if isinstance(params, Params) else ''}")
-    X = _default_states(n_states) if x0 is None else np.asarray(x0, dtype=np.float64)
+    X = sobol_states(n_states) if x0 is None else np.asarray(x0, dtype=np.float64)
     plants = sample_plants(M, rig.tolerance_map(), seed, nominal=params)
     per_plant = rig_verdicts(K, X, rig=rig, params=plants, t_final=t_final, dt=dt, settle=settle).caught
     frac = per_plant.reshape(M, -1).mean(axis=1)
@@ -650,7 +643,7 @@ def rig_sensitivity(K, rig: RigProfile = DEFAULT_RIG, *, n_states: int = 4096, x
     Returns ``{"nominal": caught on the nominal plant, "fields": {name: {"low": ..., "high": ...,
     "drop": nominal - min(low, high)}}, "ranking": names by drop, largest first, ...}``.  All
     ``2 * len(TOLERANT_FIELDS) + 1`` plants run in one batched call."""
-    X = _default_states(n_states) if x0 is None else np.asarray(x0, dtype=np.float64)
+    X = sobol_states(n_states) if x0 is None else np.asarray(x0, dtype=np.float64)
     if not isinstance(params, Params):
         raise InputError(f"params must be a ripjax.Params (the nominal plant), got {type(params).__name__}")
     tol = rig.tolerance

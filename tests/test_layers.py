@@ -132,13 +132,10 @@ SHARED_PRIVATE = {"ripjax._checks", "ripjax._testhook", "ripjax._version", "ripj
 """Core's shared private helpers (argument checks, the tests' pause hook, the version, lazy package faces):
 private to the package, not to a layer, so any layer may import them (docs/architecture.md)."""
 
-PENDING_PRIVATE = {
-    ("ripjax.search.robust", "ripjax.rig._rig_consts"),  # issue 19, item 1: the rig loop made public
-    ("ripjax.search.robust", "ripjax.rig._rig_rollout"),  # issue 19, item 1
-    ("ripjax.cli.optimize", "ripjax.rig._default_states"),  # issue 19, item 3: the search's states, one home
-}
+PENDING_PRIVATE: set[tuple[str, str]] = set()
 """Private cross-layer imports that other items of issue 19 remove; each entry must still be in use (so the
-list only shrinks) and no other one is allowed."""
+list only shrinks) and no other one is allowed.  Empty since the rig's loop (``rig_rollout``,
+``rig_constants``) and the state sets (:mod:`ripjax.states`) became public."""
 
 
 def _is_private(dotted: str) -> bool:
