@@ -37,6 +37,7 @@ from .params import PAPER_PARAMS, Params
 
 __all__ = [
     "BLOWUP",
+    "HeldInput",
     "FAIL_ANGLE",
     "FREEZE_ANGLE",
     "HELD",
@@ -151,6 +152,23 @@ def make_loop(K, *, params: Params = PAPER_PARAMS, dt=1e-3, u_max=None, x_ref=No
         sat_width=jnp.asarray(0.0 if sat_width is None else sat_width, dtype),
         saturation="none" if not math.isfinite(umax) else ("clip" if sat_width is None else "smooth"),
     )
+
+
+class HeldInput:
+    """The plant under a constant input ``u`` over a step or a sample ``dt``: the ``loop`` that
+    :func:`step` and :class:`OutcomeReduction` see (``rhs``, ``dt``, and ``control`` = the held input).
+    The rig's plant stage (:func:`ripjax.rig.rig_rollout`) and the open-loop response to a logged voltage
+    (:func:`ripjax.identify.simulate_open_loop`) both integrate the plant through it."""
+
+    def __init__(self, u, dt):
+        self.u, self.dt = u, dt
+
+    def control(self, x):
+        return self.u
+
+    def rhs(self, x, consts):
+        x3dot, x4dot = accelerations(x[0], x[1], x[2], x[3], self.u, consts)
+        return x[2], x[3], x3dot, x4dot
 
 
 def _rk4(f, x, dt):

@@ -52,15 +52,15 @@ import numpy as np
 
 from . import _checks
 from . import sharding as _sharding
-from .closed_loop import FREEZE_ANGLE, HELD, OutcomeReduction, make_loop, scan_step
+from .closed_loop import FREEZE_ANGLE, HELD, HeldInput, OutcomeReduction, make_loop, scan_step
 from .errors import InputError
 from .metrics import DEFAULT_SETTLE, SettleTolerance, Verdicts, settled_mask, verdicts
-from .model import accelerations, model_constants
+from .model import model_constants
 from .params import FURUTA_KEYS, PAPER_PARAMS, Params, model_keys
 from .states import sobol_states
 
 __all__ = ["RigProfile", "DEFAULT_RIG", "load_rig", "sample_plants", "quantise", "rig_verdicts", "rig_simulate",
-           "rig_rollout", "rig_constants", "HeldInput", "rig_measures", "rig_sensitivity", "rig_trace", "RigTrace",
+           "rig_rollout", "rig_constants", "rig_measures", "rig_sensitivity", "rig_trace", "RigTrace",
            "TOLERANT_FIELDS", "check_rig", "RIG_LIMITS"]
 
 TOLERANT_FIELDS = ("m", "r", "L", "Je", "Be", "Km", "Kf")
@@ -364,22 +364,6 @@ def quantise(x, q):
     return x + jax.lax.stop_gradient(q * jnp.round(x / q) - x)
 
 
-class HeldInput:
-    """The plant stage of the rig: the plant under a constant input ``u`` over one sample, the ``loop``
-    that :func:`~ripjax.closed_loop.step` and :class:`~ripjax.closed_loop.OutcomeReduction` see
-    (``rhs``, ``dt``, and ``control`` = the applied input)."""
-
-    def __init__(self, u, dt):
-        self.u, self.dt = u, dt
-
-    def control(self, x):
-        return self.u
-
-    def rhs(self, x, consts):
-        x3dot, x4dot = accelerations(x[0], x[1], x[2], x[3], self.u, consts)
-        return x[2], x[3], x3dot, x4dot
-
-
 def rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: bool = False,
                 freeze_angle=FREEZE_ANGLE, reduction=None, trace: bool = False):
     """One run of the sampled loop from ``x0`` (4,) for ``n_samples`` samples of ``n_sub`` RK4 steps.
@@ -387,7 +371,8 @@ def rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: b
     The rig is the closed loop of :mod:`ripjax.closed_loop` with a controller stage in front of the plant:
     at every sample the encoders quantise the angles (:func:`quantise`), a first-order filter estimates
     the rates, and the loop's own control law (:meth:`~ripjax.closed_loop.ClosedLoop.control`, with its
-    clip or smooth corners) gives the voltage, held over the sample (:class:`HeldInput`) while the same
+    clip or smooth corners) gives the voltage, held over the sample
+    (:class:`~ripjax.closed_loop.HeldInput`) while the same
     RK4 :func:`~ripjax.closed_loop.scan_step` integrates the plant.
 
     ``loop``: a :class:`~ripjax.closed_loop.ClosedLoop` (K, plant, x_ref, u_max, dt; its saturation mode is

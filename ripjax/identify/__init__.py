@@ -14,7 +14,7 @@ from .._lazy import face as _face
 _NAMES = {
     **dict.fromkeys(["COLUMNS", "Log", "read_log", "read_sequence", "write_log", "log_from_arrays"], "logs"),
     **dict.fromkeys(["Excitation", "excitation", "hanging_frequency"], "excite"),
-    **dict.fromkeys(["simulate_open_loop", "open_loop_states", "HeldInput"], "openloop"),
+    **dict.fromkeys(["simulate_open_loop", "open_loop_states"], "openloop"),
     **dict.fromkeys(["Coordinates", "coordinates", "combinations", "default_fit_keys"], "coords"),
     **dict.fromkeys(["FitSettings", "FitResult", "Problem", "make_problem", "fit", "residuals", "normal_equations",
                      "NotConverged"],

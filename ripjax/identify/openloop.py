@@ -18,27 +18,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..closed_loop import step
+from ..closed_loop import HeldInput, step
 from ..errors import InputError
-from ..model import accelerations, model_constants
+from ..model import model_constants
 from ..params import Params
 
-__all__ = ["HeldInput", "open_loop_states", "simulate_open_loop"]
-
-
-class HeldInput:
-    """The plant under a constant input ``u`` over a step ``dt``: what :func:`ripjax.closed_loop.step` needs
-    (``rhs``, ``dt`` and ``control``, the held input)."""
-
-    def __init__(self, u, dt):
-        self.u, self.dt = u, dt
-
-    def control(self, x):
-        return self.u
-
-    def rhs(self, x, consts):
-        x3dot, x4dot = accelerations(x[0], x[1], x[2], x[3], self.u, consts)
-        return x[2], x[3], x3dot, x4dot
+__all__ = ["open_loop_states", "simulate_open_loop"]
 
 
 def open_loop_states(params: Params, x0, h, u, n_sub: int = 1):
