@@ -28,16 +28,23 @@ when it places one.
 
 from __future__ import annotations
 
-import itertools
 import json
 import re
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from .errors import InputError, quoted
 from .place import C1, C2, check_pole_set
+from .pole_algebra import canonical_order, clip_to_box, merge_reals, split_pair
+
+if TYPE_CHECKING:
+    import os
+
+    from numpy.typing import ArrayLike
+
+    from .params import Params
 
 __all__ = [
     "DEFAULT_OPTIMIZED_PATH",
@@ -226,7 +233,7 @@ def parse_lqr_spec(text: str) -> tuple[np.ndarray, float, str]:
     return np.diag(diag), r, f"lqr:Q={q_text},R={_num_text(r)}"
 
 
-def read_optimized_file(path) -> dict:
+def read_optimized_file(path: str | os.PathLike[str]) -> dict:
     """The JSON object of an optimisation result file, with a one-line InputError if it is not one."""
     path = Path(path)
     try:
@@ -246,7 +253,7 @@ def packaged_optimized_path() -> Path | None:
     return Path(str(p)) if p.is_file() else None
 
 
-def load_optimized(name, path=None) -> dict:
+def load_optimized(name: str | None, path: str | os.PathLike[str] | None = None) -> dict:
     """Entry ``name`` of an optimisation result file (default :data:`DEFAULT_OPTIMIZED_PATH`, and the
     copy shipped with the package, :func:`packaged_optimized_path`, when that does not exist: so
     ``optimized:caught`` works after ``pip install`` outside the checkout).
@@ -284,7 +291,8 @@ def load_optimized(name, path=None) -> dict:
     return out
 
 
-def resolve_poles(text: str, *, optimized_path=None, index: int = 1, params=None) -> PoleSet:
+def resolve_poles(text: str, *, optimized_path: str | os.PathLike[str] | None = None, index: int = 1,
+                  params: Params | None = None) -> PoleSet:
     """Parse ``text`` (see the module docstring) into a :class:`PoleSet`.
 
     ``index`` numbers free-form pole lists in file names (``poles1``, ``poles2``, ...); ``params``
@@ -332,7 +340,8 @@ def resolve_poles(text: str, *, optimized_path=None, index: int = 1, params=None
     return PoleSet(label, f"poles{index}", poles, text)
 
 
-def parse_poles(text: str, *, optimized_path=None, params=None) -> np.ndarray:
+def parse_poles(text: str, *, optimized_path: str | os.PathLike[str] | None = None,
+                params: Params | None = None) -> np.ndarray:
     """The four poles of ``text`` as a complex array (see the module docstring for the forms).
 
     Example:
@@ -352,7 +361,7 @@ def _fmt(p: complex) -> str:
     return f"{re_:g}{im:+g}j"
 
 
-def format_poles(poles, *, compact: bool = False) -> str:
+def format_poles(poles: ArrayLike, *, compact: bool = False) -> str:
     """Poles as text that :func:`parse_poles` reads back: ``"-1,-5,-1+3j,-1-3j"``.
 
     ``compact=True`` writes conjugate pairs once, as ``"-1, -5, -1±3j"`` (for legends), with ``%g``
@@ -385,62 +394,3 @@ def _exact(z: complex) -> str:
     if im == 0.0:
         return re_
     return f"{re_}{'+' if im >= 0 else '-'}{repr(abs(im))}j"
-
-
-# --------------------------------------------------------------------------------------------------
-# pole-set algebra (the designer's structure buttons; sets of four poles closed under conjugation)
-
-
-def canonical_order(p) -> np.ndarray:
-    """Pairs first (upper member, then its conjugate, slow pairs first), then the real poles, slow first."""
-    p = np.asarray(p, dtype=np.complex128)
-    upper = sorted([z for z in p if z.imag > 0], key=lambda z: (-z.real, z.imag))
-    reals = sorted([complex(z.real, 0.0) for z in p if z.imag == 0], key=lambda z: -z.real)
-    lower, out = [z for z in p if z.imag < 0], []
-    for z in upper:
-        lower.pop(int(np.argmin([abs(q - np.conj(z)) for q in lower])))
-        out += [z, complex(z.real, -z.imag)]
-    return np.array(out + reals, dtype=np.complex128)
-
-
-def split_pair(p, index=None) -> np.ndarray:
-    """One complex pair as two real poles (the pair of ``index``, else the one nearest the axis): ``c +/- iq``
-    becomes ``c +/- q`` (the design space's continuation through ``q = 0``), or ``1.5 c`` and ``0.5 c`` if
-    that would put a pole at Re >= 0."""
-    p = canonical_order(p)
-    pairs = [i for i in range(_N) if p[i].imag > 0]
-    if not pairs:
-        raise InputError("there is no complex pair to split: all four poles are real")
-    if index is not None and 0 <= index < _N and p[index].imag != 0:
-        z = p[index] if p[index].imag > 0 else np.conj(p[index])
-        i = min(pairs, key=lambda k: abs(p[k] - z))
-    else:
-        i = min(pairs, key=lambda k: p[k].imag)
-    c, q = p[i].real, p[i].imag
-    a, b = (c - q, c + q) if c + q < -0.05 else (1.5 * c, 0.5 * c)
-    rest = [z for k, z in enumerate(p) if k not in (i, i + 1)]
-    return canonical_order(np.array(rest + [complex(a, 0), complex(b, 0)]))
-
-
-def merge_reals(p, index=None) -> np.ndarray:
-    """Two real poles as a complex pair, ``a, b`` -> ``(a+b)/2 +/- i |a-b|/2`` (``+/- i`` if a = b): the real
-    pole ``index`` and its nearest real neighbour, else the closest two reals."""
-    p = canonical_order(p)
-    reals = [i for i in range(_N) if p[i].imag == 0]
-    if len(reals) < 2:
-        raise InputError("need two real poles to merge into a pair")
-    if index is not None and index in reals:
-        i, j = index, min((k for k in reals if k != index), key=lambda k: abs(p[k] - p[index]))
-    else:
-        i, j = min(itertools.combinations(reals, 2), key=lambda ij: abs(p[ij[0]] - p[ij[1]]))
-    c, q = 0.5 * (p[i].real + p[j].real), 0.5 * abs(p[i].real - p[j].real)
-    q = q if q > 1e-6 else 1.0
-    rest = [z for k, z in enumerate(p) if k not in (i, j)]
-    return canonical_order(np.array(rest + [complex(c, q), complex(c, -q)]))
-
-
-def clip_to_box(p, box) -> np.ndarray:
-    """The nearest conjugate-closed set inside ``box`` (anything with ``re_min``, ``re_max``, ``im_max``, such
-    as :class:`ripjax.search.space.DesignBox`), clipped component-wise."""
-    p = np.asarray(p, dtype=np.complex128)
-    return canonical_order(np.clip(p.real, box.re_min, box.re_max) + 1j * np.clip(p.imag, -box.im_max, box.im_max))
