@@ -7,8 +7,7 @@ import errno
 import os
 from pathlib import Path
 
-from .options import CLIError
-from .write_error import WriteError
+from .errors import CLIError, WriteError
 
 __all__ = ["FileLock"]
 
@@ -20,7 +19,7 @@ class FileLock:
     the one at ``path`` (else it retries), so deleting it never lets two writers in.
     """
 
-    def __init__(self, path, what):
+    def __init__(self, path: str | os.PathLike[str], what: object):
         self.path, self.what, self._fd = Path(path), str(what), None
 
     def acquire(self) -> FileLock:

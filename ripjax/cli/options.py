@@ -13,9 +13,17 @@ import argparse
 import math
 import os
 import re
-from contextlib import contextmanager
+from typing import TYPE_CHECKING
 
-from ..errors import InputError, quoted
+from ..errors import quoted
+from .errors import CLIError, CLIInterrupt, as_input_error, first_line
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from typing import Any, NoReturn
+
+    from ..params import Params
+    from ..rig import RigProfile
 
 __all__ = [
     "CLIError",
@@ -68,38 +76,6 @@ def parse_gain(text: str) -> tuple:
     return values
 
 
-class CLIError(InputError):
-    """A mistake in the command line: printed as one line, exit code 2."""
-
-
-class CLIInterrupt(KeyboardInterrupt):
-    """Ctrl-C or SIGTERM, with a message saying what was kept (exit code 130)."""
-
-
-MAX_MESSAGE = 1000
-"""The longest error line the CLI prints (messages quote at most 200 characters of an input, see
-:func:`ripjax.errors.quoted`; this is the guard for any other)."""
-
-
-def first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    line = text.splitlines()[0] if text else type(exc).__name__
-    return line if len(line) <= MAX_MESSAGE else f"{line[:MAX_MESSAGE]}... ({len(line)} characters)"
-
-
-@contextmanager
-def as_input_error():
-    """Around a library call that only checks what the user typed (a pole string, a parameter file):
-    a ``ValueError`` there is a mistake in the input.  Computations are never wrapped in this, so a
-    library bug keeps its traceback."""
-    try:
-        yield
-    except InputError:
-        raise
-    except ValueError as exc:
-        raise CLIError(first_line(exc)) from exc
-
-
 # Any float a user may type after an option, including "-1e-3", "-inf" and "-nan" (argparse by itself
 # takes only "-1" and "-1.5" for negative numbers and everything else for an option).
 _NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*([eE][-+]?\d+)?|\.\d+([eE][-+]?\d+)?|inf(inity)?|nan)$", re.IGNORECASE)
@@ -109,11 +85,11 @@ class Parser(argparse.ArgumentParser):
     """argparse with one-line errors that name the subcommand and the option:
     ``ripjax sweep: error: --points must be >= 2, got 1 (see 'ripjax sweep --help')``."""
 
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = _NEGATIVE_NUMBER
 
-    def error(self, message):  # noqa: D401 - argparse API
+    def error(self, message: str) -> NoReturn:  # noqa: D401 - argparse API
         m = re.match(r"argument (--[\w-]+)(?:/-\w)?: (.*)$", message)
         if m and m.group(2).startswith(m.group(1) + " "):  # the value parser named the option itself
             message = m.group(2)
@@ -130,7 +106,7 @@ class OptionValueError(argparse.ArgumentTypeError, ValueError):
     """A value parser's refusal (also a ``ValueError``, for callers outside argparse)."""
 
 
-def parse_u_max(text: str):
+def parse_u_max(text: str) -> float | None:
     """``--u-max``: ``none`` (also ``inf``, ``off``, ``no``, ``null``) -> ``None``; else a positive
     finite number of volts."""
     if str(text).strip().lower() in ("none", "inf", "off", "no", "null"):
@@ -165,7 +141,7 @@ def learning_rate(text: str) -> float:
     return v
 
 
-def integer(minimum: int, maximum: int | None = None):
+def integer(minimum: int, maximum: int | None = None) -> Callable[[str], int]:
     """A whole number in ``[minimum, maximum]``."""
 
     def parse(text: str) -> int:
@@ -242,7 +218,7 @@ def parse_state(text: str, float32: bool = False) -> list:
 _VALUE_OPTIONS = ("--poles", "--compare", "--x0", "--init", "--gain", "--x-ref", "--counts-at-zero")
 
 
-def normalise_argv(argv) -> list:
+def normalise_argv(argv: list[str]) -> list:
     out, i = [], 0
     while i < len(argv):
         a = argv[i]
@@ -293,7 +269,7 @@ class Given(argparse.Action):
         namespace.given = set(getattr(namespace, "given", None) or ()) | {self.dest}
 
 
-def given(args, dest: str) -> bool:
+def given(args: argparse.Namespace, dest: str) -> bool:
     """Whether the option stored in ``dest`` was on the command line (options added with ``action=Given``)."""
     return dest in (getattr(args, "given", None) or ())
 
@@ -356,7 +332,7 @@ def add_plants(p: argparse.ArgumentParser, default_m: int, default_seed: int = 0
                    help=f"with --rig: seed of those plants (default {default_seed})")
 
 
-def refuse_without_rig(args, *dests) -> None:
+def refuse_without_rig(args: argparse.Namespace, *dests: str) -> None:
     """Options that mean something only with --rig are refused without it (one line)."""
     if getattr(args, "rig", None) is not None:
         return
@@ -365,7 +341,7 @@ def refuse_without_rig(args, *dests) -> None:
             raise CLIError(f"--{d.replace('_', '-')} needs --rig (it applies to the sampled rig's plants only)")
 
 
-def load_rig_option(args):
+def load_rig_option(args: argparse.Namespace) -> RigProfile | None:
     """The :class:`ripjax.rig.RigProfile` of ``--rig`` (``None`` without it), with an explicit ``--u-max``
     in place of the profile's, checked against ``--dt`` and ``--t-final``: every problem is one line,
     before any work."""
@@ -395,19 +371,19 @@ def load_rig_option(args):
     return rig
 
 
-def rig_u_max(rig):
+def rig_u_max(rig: RigProfile) -> float | None:
     """The voltage limit of ``rig`` as the CLI writes it: ``None`` for none (inf)."""
     return None if math.isinf(rig.u_max) else float(rig.u_max)
 
 
-def rig_record(rig) -> dict:
+def rig_record(rig: RigProfile) -> dict:
     """``rig.to_dict()`` for JSON (``u_max`` ``None`` where there is no limit)."""
     d = rig.to_dict()
     d["u_max"] = rig_u_max(rig)
     return d
 
 
-def json_safe(obj):
+def json_safe(obj: Any) -> Any:
     """``obj`` with every non-finite float as ``None`` (strict JSON has no inf or NaN)."""
     if isinstance(obj, dict):
         return {k: json_safe(v) for k, v in obj.items()}
@@ -422,7 +398,7 @@ def json_safe(obj):
 # checks across options
 
 
-def check_steps(args) -> int:
+def check_steps(args: argparse.Namespace) -> int:
     """``--t-final`` must be a whole number of ``--dt`` steps, and at most the library's limit."""
     from .._checks import MAX_STEPS
 
@@ -437,7 +413,7 @@ def check_steps(args) -> int:
     return n
 
 
-def load_params(args):
+def load_params(args: argparse.Namespace) -> Params:
     """The plant of ``--params`` (Table 1 without it)."""
     from ..params import PAPER_PARAMS, load_params
 

@@ -1,7 +1,7 @@
 """Where a command's results go: the whole folder or nothing, and one writer at a time.
 
 * :func:`check_out_folder` checks ``--out`` before any work and writes nothing.
-* :class:`~ripjax.cli.lock.FileLock` (:mod:`ripjax.cli.lock`) is an ``fcntl.flock`` on the sibling
+* :class:`FileLock` (``lock.py``) is an ``fcntl.flock`` on the sibling
   ``<out>.lock`` (non-blocking): a second ``ripjax`` command on the same ``--out`` is refused at once
   with the holder's pid.
 * :class:`OutputFolder` writes into the sibling ``<out>.tmp-<pid>`` and renames it into place only
@@ -11,9 +11,9 @@
   never arrived.  So a SIGKILL at any point leaves the old or the new complete folder, plus at most a
   stale ``<out>.tmp-<pid>`` that the next command on that ``--out`` removes.  A failed write (full
   disk, I/O error) removes the temporary folder and is reported as one line naming the file.
-* :mod:`ripjax.cli.provenance` says how the results were made: ``record`` writes ``run.json`` and
+* ``provenance.py`` says how the results were made: ``record`` writes ``run.json`` and
   ``params.toml``; ``save_figure`` and ``stamp_png`` put the command line and settings into a PNG's
-  metadata.  Its names, the lock's and :class:`~ripjax.cli.write_error.WriteError` are importable from
+  metadata.  Its names, the lock's and :class:`WriteError` (``errors.py``) are importable from
   here too, as before.
 """
 
@@ -26,12 +26,18 @@ import shutil
 import sys
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .. import _testhook
+from .errors import WriteError, describe_os_error
 from .lock import FileLock
 from .options import CLIError
 from .provenance import command_line, png_metadata, precision, record, save_figure, stamp_png, write_csv
-from .write_error import WriteError, describe_os_error
+
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Iterator
+    from typing import Any
 
 __all__ = ["WriteError", "check_out_folder", "check_out_parent", "make_parents", "remove_empty", "FileLock",
            "OutputFolder", "record", "save_figure", "png_metadata", "stamp_png", "write_csv", "describe_os_error",
@@ -123,7 +129,7 @@ def _is_protected(path: Path) -> str | None:
     return None
 
 
-def check_out_folder(text, force: bool, option: str = "--out") -> Path:
+def check_out_folder(text: str | os.PathLike[str] | None, force: bool, option: str = "--out") -> Path:
     """``--out DIR``: a folder that is missing, empty, or (with ``--force``) replaceable.  Writes nothing."""
     if text is None or not str(text).strip():
         raise CLIError(f"{option} must name a folder, got {str(text)!r}")
@@ -229,7 +235,7 @@ class OutputFolder:
     ``check_out_folder`` must have passed; it is checked again under the lock.
     """
 
-    def __init__(self, out, force: bool = False):
+    def __init__(self, out: str | os.PathLike[str], force: bool = False):
         self.display = Path(out)
         self.force = force
         self.final = Path(os.path.realpath(out)) if self.display.is_symlink() else self.display
@@ -247,7 +253,7 @@ class OutputFolder:
         return self.tmp / name
 
     @contextmanager
-    def library_writes(self):
+    def library_writes(self) -> Iterator[Path]:
         """Around a library call that writes several files itself (errors name the newest one)."""
         self._current = None
         yield self.tmp
@@ -346,7 +352,8 @@ class OutputFolder:
 # what the command tells while it runs
 
 
-def progress_bar(args, total=None, desc="", unit="run", leave=False):
+def progress_bar(args: argparse.Namespace, total: int | None = None, desc: str = "", unit: str = "run",
+                 leave: bool = False) -> Any:
     """A tqdm bar on stderr: when stderr is a terminal or with --progress, never with --quiet
     (:func:`ripjax.cli.feedback.enabled`)."""
     from tqdm import tqdm
