@@ -17,6 +17,7 @@ closed loop, ``u``) when the installed python-control supports names (0.9.4 and 
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +26,10 @@ from .errors import InputError
 from .linearize import linearize_float64
 from .params import PAPER_PARAMS, Params
 from .place import place
+
+if TYPE_CHECKING:
+    import control
+    from numpy.typing import ArrayLike
 
 __all__ = ["to_statespace", "closed_loop_statespace", "lqr", "STATE_NAMES"]
 
@@ -47,7 +52,7 @@ def _matrices(params: Params):
     return linearize_float64(params)
 
 
-def to_statespace(params: Params = PAPER_PARAMS):
+def to_statespace(params: Params = PAPER_PARAMS) -> control.StateSpace:
     """The linearisation at the upright equilibrium (eqs. 13-19) as a ``control.StateSpace``.
 
     Input ``u`` (motor voltage, V); outputs ``x1`` and ``x2`` (arm and pendulum angle, rad); states
@@ -91,7 +96,7 @@ def _gain(poles_or_K, kind: str, A, B, params) -> np.ndarray:
     return np.asarray(_checks.gain("K", v), dtype=np.float64)
 
 
-def lqr(Q, R, params: Params = PAPER_PARAMS):
+def lqr(Q: ArrayLike, R: ArrayLike | float, params: Params = PAPER_PARAMS) -> tuple[np.ndarray, np.ndarray]:
     """The LQR gain of the linearisation (``control.lqr``) and its closed-loop poles.
 
     Minimises ``integral x^T Q x + R u^2 dt`` on ``x' = A x + B u`` (eqs. 13-14, float64).
@@ -155,7 +160,8 @@ def lqr(Q, R, params: Params = PAPER_PARAMS):
     return K, E
 
 
-def closed_loop_statespace(poles_or_K, params: Params = PAPER_PARAMS, *, kind: str = "auto", reference: str = "x1"):
+def closed_loop_statespace(poles_or_K: ArrayLike | str, params: Params = PAPER_PARAMS, *, kind: str = "auto",
+                           reference: str = "x1") -> control.StateSpace:
     """The closed loop ``u = -K (x - r e_ref)`` on the linearisation, as a ``control.StateSpace``.
 
     Args:

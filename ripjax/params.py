@@ -70,12 +70,17 @@ import math
 import numbers
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
 
 from .errors import InputError
 from .presets import PRESETS_DIR, preset_names, resolve_params_path
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Mapping
 
 __all__ = ["Params", "PAPER_PARAMS", "PARAM_UNITS", "PARAM_BOUND", "PAPER_PARAMS_FILE", "load_params", "MODELS",
            "PAPER_KEYS", "FURUTA_KEYS", "model_keys", "preset_names", "PRESETS_DIR",
@@ -254,7 +259,7 @@ class Params:
                     raise InputError(f"Params.{name} is a parameter of the full model (model='furuta'); the paper's "
                                      f"model has none, got {name}={float(v)!r} with model='paper'")
 
-    def replace(self, **changes) -> Params:
+    def replace(self, **changes: float | str) -> Params:
         """A copy with some fields changed (validated like the constructor)."""
         unknown = set(changes) - set(PARAM_UNITS) - {"model"}
         if unknown:
@@ -287,14 +292,14 @@ class Params:
     # PyTree protocol: the model is static (auxiliary data) and its keys are the leaves (the paper's model:
     # Table 1's eight, as before the full model existed); unflattening must not validate (leaves may be
     # tracers or sentinels).
-    def tree_flatten(self):
+    def tree_flatten(self) -> tuple[tuple, str]:
         leaves = tuple(getattr(self, k) for k in self.keys())
         if self.model == "paper":
             return leaves, "paper"
         return leaves, (self.model, not self.has_coulomb_or_deadband())
 
     @classmethod
-    def tree_unflatten(cls, aux, children):
+    def tree_unflatten(cls, aux: str, children: tuple) -> Params:
         model, frictionless = (aux, None) if aux is None or isinstance(aux, str) else aux
         model = "paper" if model is None else model
         obj = object.__new__(cls)
@@ -345,7 +350,7 @@ _MEANING = {
 }
 
 
-def params_from_mapping(data, source: str = "parameters") -> Params:
+def params_from_mapping(data: Mapping[str, object], source: str = "parameters") -> Params:
     """:class:`Params` from a mapping of keys to numbers; ``source`` names it in errors.
 
     An optional ``model`` key (a string of :data:`MODELS`, default ``"paper"``) chooses the model. The paper's
@@ -392,7 +397,7 @@ MAX_PARAMS_FILE_BYTES = 1 << 20
 """The largest parameter file read (1 MiB)."""
 
 
-def load_params(path) -> Params:
+def load_params(path: str | os.PathLike[str]) -> Params:
     """Read a plant from a TOML parameter file (see the module docstring for the layout), or a shipped preset
     by name (:func:`preset_names`: ``"srv02-rotpen"``, ``"qube-servo-2"``).
 

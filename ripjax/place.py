@@ -57,6 +57,7 @@ A concrete pole set with a pole at ``Re >= 0`` is placed, with a warning (the lo
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -66,6 +67,11 @@ from ._checks import is_traced
 from .errors import InputError, PlacementError
 from .linearize import controllability_matrix
 from .pole_check import _fmt_all, check_conjugate_pairs, check_pole_set
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, DTypeLike
+
+    from .params import Params
 
 __all__ = ["place", "place_from_coefficients", "placement_error", "characteristic_coefficients", "default_rtol",
            "check_conjugate_pairs", "check_pole_set", "plant_matrices", "PLACE_RTOL", "PLACE_RTOL_FLOAT32", "C1", "C2"]
@@ -91,12 +97,12 @@ def _is_64bit(dtype) -> bool:
     return bool(np.issubdtype(dtype, np.inexact) and np.finfo(dtype).bits >= 64)
 
 
-def default_rtol(dtype) -> float:
+def default_rtol(dtype: DTypeLike) -> float:
     """The documented tolerance for a gain of this dtype: :data:`PLACE_RTOL` or :data:`PLACE_RTOL_FLOAT32`."""
     return PLACE_RTOL if _is_64bit(dtype) else PLACE_RTOL_FLOAT32
 
 
-def characteristic_coefficients(poles):
+def characteristic_coefficients(poles: ArrayLike) -> jax.Array:
     """``[alpha_1, ..., alpha_n]`` of ``prod_i (s - p_i) = s^n + alpha_1 s^(n-1) + ... + alpha_n``.
 
     Real for a conjugate-closed set (the imaginary round-off is dropped).  Differentiable.
@@ -115,7 +121,7 @@ def _monic(poles):
     return coeffs
 
 
-def place_from_coefficients(A, B, alpha):
+def place_from_coefficients(A: ArrayLike, B: ArrayLike, alpha: ArrayLike) -> jax.Array:
     """Ackermann gain for a desired characteristic polynomial given by its coefficients (JAX, any precision).
 
     Args:
@@ -183,7 +189,7 @@ def _poly_error_jax(achieved, requested):
     return jnp.max(jnp.abs(got - want)) / jnp.max(jnp.abs(want))
 
 
-def placement_error(A, B, K, poles):
+def placement_error(A: ArrayLike, B: ArrayLike, K: ArrayLike, poles: ArrayLike) -> float | jax.Array:
     """How far ``eig(A - B K)`` is from ``poles``: the relative characteristic-polynomial error.
 
     Both polynomials are written in ``s / rho`` (``rho = max |poles|``) and compared coefficient-wise,
@@ -284,7 +290,7 @@ def _warn_float32_once() -> None:
                       "or enable x64", UserWarning, stacklevel=3)
 
 
-def plant_matrices(params=None) -> tuple[np.ndarray, np.ndarray]:
+def plant_matrices(params: Params | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(A, B)`` of the plant's linearisation in NumPy float64 whatever JAX's precision, for placement.
 
     The paper's model: the closed form :func:`ripjax.linearize.linearize_float64` (a float32 ``jacfwd`` of a
@@ -305,7 +311,8 @@ def plant_matrices(params=None) -> tuple[np.ndarray, np.ndarray]:
     return A, B
 
 
-def place(A, B, poles, *, rtol: float | None = None, return_error: bool = False):
+def place(A: ArrayLike, B: ArrayLike, poles: ArrayLike | str, *, rtol: float | None = None,
+          return_error: bool = False) -> np.ndarray | jax.Array | tuple:
     """State-feedback gain ``K`` placing ``eig(A - B K)`` at ``poles`` (single input).
 
     Args:

@@ -5,9 +5,14 @@ names), :func:`ripjax.parse_poles` and so the CLI's ``--poles``, the designer an
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .errors import InputError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ["check_pole_set", "check_conjugate_pairs"]
 
@@ -52,7 +57,7 @@ def check_conjugate_pairs(poles: np.ndarray, where: str | None = None) -> None:
     _pair_up(poles, where)
 
 
-def check_pole_set(poles, n: int = 4, where: str | None = None) -> np.ndarray:
+def check_pole_set(poles: ArrayLike, n: int = 4, where: str | None = None) -> np.ndarray:
     """The one pole-set validation (``place``, ``parse_poles`` and so the CLI's ``--poles``, the designer).
 
     ``n`` finite poles closed under complex conjugation; returns them as a (n,) complex array in which a

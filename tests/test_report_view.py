@@ -26,7 +26,8 @@ def test_the_optimisers_record_is_a_table_with_one_row_per_set():
     for header in ("objective", "method", "held", "caught", "budget", "command"):
         assert f"<th>{header}</th>" in table
     row = re.search(r"<b>caught</b>.*?</tr>", table).group(0)
-    assert "<td>caught</td>" in row and f"<td>{entries['caught']['held']:.3f}</td>" in row and "120 steps" in row
+    assert "<td>caught</td>" in row and f"<td>{entries['caught']['held']:.3f}</td>" in row
+    assert f"<td>{entries['caught']['evaluations']:g} evaluations</td>" in row  # the budget the search recorded
 
 
 def test_mp_curves_get_one_panel_per_set_with_its_intervals():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .controllers import gains, note_limits, pole_sets
 from .options import (
     STATE_HELP,
@@ -21,6 +23,9 @@ from .options import (
 from .output import OutputFolder, check_out_folder, progress_bar, record
 from .simulate import outcome, verdict_text
 
+if TYPE_CHECKING:
+    import argparse
+
 NAME = "animate"
 HELP = "animate controllers side by side from one start (GIF)"
 EPILOG = """examples:
@@ -34,7 +39,7 @@ and the rig's verdicts."""
 MAX_FRAMES = 1000
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--x0", action="append", metavar="X1,X2,X3,X4",
                    help=f"the initial state ({STATE_HELP}), one per animation; default: 0,0.7,0,0")
     add_poles(p, default="C2", repeat=False)
@@ -47,7 +52,7 @@ def add_arguments(p) -> None:
     add_run_options(p, "animation")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     params = load_params(args)

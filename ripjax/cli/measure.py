@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .controllers import gains, note_limits, pole_sets
 from .options import (
     CLIError,
@@ -23,6 +25,9 @@ from .options import (
     rig_u_max,
 )
 from .output import OutputFolder, check_out_folder, record, write_csv
+
+if TYPE_CHECKING:
+    import argparse
 
 NAME = "measure"
 HELP = "measure pole sets on the 4-D box: held and caught fractions, reaches, peak |u|, arm travel, settling"
@@ -46,7 +51,7 @@ CSV_COLUMNS = ["controller", "poles", "held", "caught", "reach_x2_held_rad", "re
                "settling_p50_s", "settling_p90_s"]
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     add_poles(p, default="C2")
     p.add_argument("--n-validation", type=integer(1), default=2**14,
                    help="validation states (scrambled Sobol, seed 0, over the default box; default 16384)")
@@ -63,7 +68,7 @@ def _pct(d, q):
     return "" if not d else f"{d[q]:.4g}"
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..poles import format_poles
     from ..search.problem import format_reach, measures
 

@@ -12,12 +12,20 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Iterable
+
+    from matplotlib.figure import Figure
+
+    from ..params import Params
+
+if TYPE_CHECKING:
     from .output import OutputFolder
 
 __all__ = ["command_line", "precision", "record", "png_metadata", "save_figure", "stamp_png", "write_csv"]
 
 
-def command_line(args) -> str:
+def command_line(args: argparse.Namespace) -> str:
     return shlex.join(["ripjax", *args._argv])
 
 
@@ -27,8 +35,9 @@ def precision() -> str:
     return "float64" if jax.config.jax_enable_x64 else "float32"
 
 
-def record(folder: OutputFolder, args, params, settings: dict, controllers=None, gains=None, files=(),
-           results=None) -> dict:
+def record(folder: OutputFolder, args: argparse.Namespace, params: Params, settings: dict,
+           controllers: list | None = None, gains: dict | None = None, files: Iterable[str] = (),
+           results: dict | None = None) -> dict:
     """``run.json`` (what was run, with what) and ``params.toml`` (loads back with --params)."""
     import jax
 
@@ -61,13 +70,13 @@ def record(folder: OutputFolder, args, params, settings: dict, controllers=None,
     return rec
 
 
-def png_metadata(args, settings: dict) -> dict:
+def png_metadata(args: argparse.Namespace, settings: dict) -> dict:
     from .. import __version__
 
     return {"Software": f"ripjax {__version__}", "Source": command_line(args), "Comment": json.dumps(settings)}
 
 
-def save_figure(fig, path: Path, args, settings: dict) -> Path:
+def save_figure(fig: Figure, path: Path, args: argparse.Namespace, settings: dict) -> Path:
     """A PNG with the command line and settings in its metadata."""
     import matplotlib.pyplot as plt
 
@@ -111,7 +120,7 @@ def stamp_png(path: Path, meta: dict) -> None:
     Path(path).write_bytes(b"".join(out))
 
 
-def write_csv(path: Path, header, rows) -> None:
+def write_csv(path: Path, header: list[str], rows: Iterable[list]) -> None:
     import csv
 
     with open(path, "w", newline="") as fh:

@@ -5,9 +5,13 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .options import CLIError, add_common, add_out, add_params, as_input_error, load_params
 from .output import OutputFolder, check_out_folder, command_line, png_metadata, record, stamp_png
+
+if TYPE_CHECKING:
+    import argparse
 
 NAME = "report"
 HELP = "one self-contained HTML report of the reproduction and the optimised poles"
@@ -20,7 +24,7 @@ linearisation check, the optimised poles against C1 and C2 (from --optimized) an
 GIF_MAGIC = (b"GIF87a", b"GIF89a")
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--from", dest="from_dir", metavar="DIR",
                    help="reuse a 'ripjax reproduce' folder (default: run the reproduction into DIR/reproduction)")
     p.add_argument("--optimized", metavar="FILE", default=None,
@@ -31,7 +35,7 @@ def add_arguments(p) -> None:
     add_common(p)
 
 
-def check_gif(path) -> Path:
+def check_gif(path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     if not p.is_file():
         raise CLIError(f"--gif {p} not found")
@@ -47,7 +51,7 @@ def _inside(inner, outer) -> bool:
     return a == b or b in a.parents
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from ..viz.report import build_report, check_reproduction_dir
 
     params = load_params(args) if args.params is not None else None  # None: the reproduction's own

@@ -3,8 +3,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .options import add_common, add_out, add_params, load_params
 from .output import OutputFolder, check_out_folder, png_metadata, progress_bar, record, stamp_png
+
+if TYPE_CHECKING:
+    import argparse
+    import os
 
 NAME = "reproduce"
 HELP = "reproduce the paper's experiments, tables and Figs. 11-14"
@@ -17,7 +23,7 @@ SETTINGS = {"t_final": 5.0, "dt": 1e-3, "u_max": None}
 """The paper's closed loop, as :func:`ripjax.viz.paper_figures.write_reproduction` runs it by default."""
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     add_out(p)
     add_params(p)
     add_common(p)
@@ -35,7 +41,7 @@ def claim_counts(table: str) -> dict:
     return counts
 
 
-def summary_lines(summary: dict, table: str, out, n_files: int) -> list:
+def summary_lines(summary: dict, table: str, out: str | os.PathLike[str], n_files: int) -> list:
     """A few short lines for the terminal (the whole table stays in paper_vs_ripjax.md)."""
     lines = []
     lin = summary.get("linearization", {})
@@ -59,7 +65,7 @@ def summary_lines(summary: dict, table: str, out, n_files: int) -> list:
     return lines
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import shutil
     import textwrap
 

@@ -22,6 +22,9 @@ from .options import (
 )
 from .output import OutputFolder, check_out_folder, progress_bar, record, save_figure, write_csv
 
+if TYPE_CHECKING:
+    import argparse
+
 if TYPE_CHECKING:  # numpy is imported where it is used: the parser answers before any of it loads
     import numpy as np
 
@@ -43,7 +46,7 @@ AXIS_NAMES = {"x1": "arm angle", "x2": "pendulum angle", "x3": "arm rate", "x4":
 MAX_STARTS = 4_000_000
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     add_poles(p)
     p.add_argument("--axis", nargs="+", default=["x2"], metavar="AXIS",
                    help=f"one or two state axes to vary ({STATE_HELP}); default: x2")
@@ -54,7 +57,7 @@ def add_arguments(p) -> None:
     add_run_options(p)
 
 
-def grid(args) -> list:
+def grid(args: argparse.Namespace) -> list:
     """``[(axis, lo, hi, points), ...]`` from --axis, --range and --points."""
     axes = list(args.axis)
     if len(axes) not in (1, 2):
@@ -102,7 +105,7 @@ class _Outcomes(NamedTuple):
     status: np.ndarray
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     grids = grid(args)  # checked before JAX is imported: a mistake here is one line at once
 
     params = load_params(args)

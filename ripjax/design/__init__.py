@@ -183,7 +183,7 @@ def serve(poles="C2", *, params=None, u_max=None, port: int = DEFAULT_PORT, open
     return 0
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """``ripjax design`` from parsed arguments (see :func:`add_arguments`); returns the exit code."""
     try:
         import bokeh  # noqa: F401
@@ -208,7 +208,7 @@ def run(args) -> int:
                  grid=args.grid, plane=args.plane, n_sobol=args.sobol, optimized_path=args.optimized, log=log)
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     """``python -m ripjax.design``: the same options as ``ripjax design``."""
     p = argparse.ArgumentParser(prog="ripjax design", description="Interactive pole designer in the browser.",
                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -15,6 +15,8 @@ Definitions (the same as the library's, ``t_f`` = 5 s by default):
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 import ripjax
@@ -27,6 +29,11 @@ from ripjax.search.gradient import IdealProblem, SearchSettings, gain_from_theta
 from ripjax.search.problem import DEFAULT_REGION, RegionBox, sobol_states
 from ripjax.search.space import DEFAULT_BOX, DesignBox, poles_to_theta, theta_to_poles
 from ripjax.sharding import use_all_cpu_cores
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..params import Params
 
 __all__ = [
     "FAIL_ANGLE",
@@ -55,7 +62,8 @@ __all__ = [
     "verdicts",
 ]
 
-def evaluate_starts(K, X, *, params=ripjax.PAPER_PARAMS, u_max=None, t_final=5.0, dt=1e-3):
+def evaluate_starts(K: ArrayLike, X: ArrayLike, *, params: Params = ripjax.PAPER_PARAMS, u_max: float | None = None,
+                    t_final=5.0, dt=1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(held, caught, mp)`` for every start of ``X`` (N, 4) under ``u = -K x``: one batched call of the
     library's :func:`ripjax.metrics.verdicts` (the same definitions as everywhere else)."""
     v = verdicts(K, np.asarray(X), params=params, t_final=t_final, dt=dt, u_max=u_max)
@@ -72,7 +80,7 @@ def reach_line(axis: int, d_max: float, resolution: float) -> tuple[np.ndarray, 
     return d, X
 
 
-def reach_from_held(d, held) -> float:
+def reach_from_held(d: ArrayLike, held: ArrayLike) -> float:
     """Largest ``d`` with every start ``+/- d' e_axis``, ``d' <= d``, held (as :func:`axis_reach`)."""
     held = np.asarray(held, dtype=bool)
     n1 = len(d)
@@ -83,7 +91,8 @@ def reach_from_held(d, held) -> float:
     return float(d[first_bad - 1]) if first_bad > 0 else 0.0
 
 
-def trajectory(K, x0, *, params=ripjax.PAPER_PARAMS, u_max=None, t_final=5.0, dt=1e-3):
+def trajectory(K: ArrayLike, x0: ArrayLike, *, params: Params = ripjax.PAPER_PARAMS, u_max: float | None = None,
+               t_final: float = 5.0, dt: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(t, x (T, 4), u (T,))`` as numpy arrays, from the public :func:`ripjax.simulate`."""
     tr = ripjax.simulate(K, np.asarray(x0, dtype=float), params=params, t_final=t_final, dt=dt, u_max=u_max)
     return np.asarray(tr.t, dtype=float), np.asarray(tr.x, dtype=float), np.asarray(tr.u, dtype=float)

@@ -20,12 +20,16 @@ import concurrent.futures
 import json
 import math
 import uuid
+from typing import TYPE_CHECKING
 
 import numpy as np
 import tornado.web
 
 from ..errors import InputError
 from .engine import CAUGHT, FELL, HELD, check_grid, parse_pole_text
+
+if TYPE_CHECKING:
+    from typing import Any
 
 TIMEOUT_S = 120.0
 
@@ -34,7 +38,7 @@ def _finite(v):
     return None if v is None or not math.isfinite(v) else float(v)
 
 
-def strict_json(obj) -> str:
+def strict_json(obj: Any) -> str:
     """``obj`` as strict JSON: non-finite floats become ``null`` and are listed under ``"non_finite"``
     (dotted paths); ``json.dumps(..., allow_nan=False)`` guarantees no ``NaN``/``Infinity`` slips through."""
     bad: list[str] = []

@@ -181,7 +181,7 @@ def _time_clicks(pg, repeats: int) -> dict:
     out["click_to_response_max_s"] = max(ts)
     return out
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m ripjax.design.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--json", metavar="FILE")

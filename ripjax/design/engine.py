@@ -24,6 +24,7 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +34,11 @@ from ..errors import InputError
 from ..place import check_pole_set
 from ..poles import canonical_order
 from . import _compute as cp
+
+if TYPE_CHECKING:
+    import os
+
+    from numpy.typing import ArrayLike
 
 PLANES = {
     "x1x2": (0, 1),
@@ -73,7 +79,7 @@ class DesignSettings:
 # pole sets
 
 
-def check_poles(poles) -> np.ndarray:
+def check_poles(poles: ArrayLike) -> np.ndarray:
     """Four finite poles, closed under conjugation, not absurdly fast; returns a (4,) complex array.
 
     The set goes through the library's one pole-set validation (:func:`ripjax.place.check_pole_set`, as
@@ -94,7 +100,7 @@ def check_poles(poles) -> np.ndarray:
     return canonical_order(p)
 
 
-def parse_pole_text(text: str, optimized_path=None) -> np.ndarray:
+def parse_pole_text(text: str, optimized_path: str | os.PathLike[str] | None = None) -> np.ndarray:
     """Whatever the CLI's ``--poles`` accepts (C1, C2, optimized:NAME, four numbers)."""
     if not isinstance(text, str):
         raise InputError("poles must be given as text")
@@ -107,7 +113,7 @@ def parse_pole_text(text: str, optimized_path=None) -> np.ndarray:
     return check_poles(ps.poles)
 
 
-def pole_warnings(p, box: cp.DesignBox) -> list[str]:
+def pole_warnings(p: ArrayLike, box: cp.DesignBox) -> list[str]:
     """Things worth telling about a valid pole set (it is still simulated)."""
     p = np.asarray(p, dtype=np.complex128)
     out = []
@@ -131,7 +137,7 @@ def plane_axes(plane: str, region: cp.RegionBox):
     return (i, region.lower[i], region.upper[i]), (j, region.lower[j], region.upper[j])
 
 
-def check_grid(n) -> int:
+def check_grid(n: object) -> int:
     try:
         n = int(n)
     except (TypeError, ValueError):
@@ -208,7 +214,7 @@ class Engine:
         self._overlays: dict = {}
 
     # -- gains ---------------------------------------------------------------------------------
-    def gain(self, poles) -> np.ndarray:
+    def gain(self, poles: ArrayLike) -> np.ndarray:
         p = check_poles(poles)
         try:  # concrete: NumPy float64 and checked, whatever the working precision (ripjax.place)
             K = np.asarray(ripjax.place(self.A64, self.B64, p), dtype=np.float64)
@@ -245,13 +251,13 @@ class Engine:
             "reach_resolution": self.settings.reach_resolution,
         }
 
-    def numbers(self, poles) -> tuple[np.ndarray, dict]:
+    def numbers(self, poles: ArrayLike) -> tuple[np.ndarray, dict]:
         """``(K, numbers)`` without a map (used by the optimiser)."""
         K = self.gain(poles)
         held, caught, _ = self._run(K, self._numbers_X)
         return K, self._numbers(held, caught)
 
-    def evaluate(self, poles, plane: str, n: int) -> MapResult:
+    def evaluate(self, poles: ArrayLike, plane: str, n: int) -> MapResult:
         """The region map of ``plane`` on an ``n x n`` grid and the numbers, in one batched call."""
         t0 = time.perf_counter()
         n = check_grid(n)
@@ -266,7 +272,7 @@ class Engine:
         return MapResult(p, K, plane, n, xs, ys, classes.astype(np.int8), mp[:g].reshape(n, n), numbers,
                          time.perf_counter() - t0)
 
-    def response(self, poles, x0) -> Response:
+    def response(self, poles: ArrayLike, x0: ArrayLike) -> Response:
         """The time response from ``x0`` (4,)."""
         t0 = time.perf_counter()
         s = self.settings

@@ -10,6 +10,7 @@ import json
 import math
 from functools import partial
 from importlib import resources
+from typing import TYPE_CHECKING
 
 import numpy as np
 from bokeh.events import DoubleTap, Tap
@@ -48,6 +49,9 @@ from .engine import (
     check_poles,
     plane_axes,
 )
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 COLORS = {FELL: "#d9d9d9", HELD: "#f2b134", CAUGHT: "#3a9d5d"}
 PAIR_COLOR, REAL_COLOR = "#1f5fbf", "#d9480f"
@@ -92,7 +96,7 @@ def pole_label(z: complex, kind: str) -> str:
 _SERVER_SEQ = itertools.count(1)
 
 
-def pole_columns(p) -> dict:
+def pole_columns(p: ArrayLike) -> dict:
     """The s-plane source for canonically ordered poles: pairs at (0, 1) [and (2, 3)], then reals."""
     p = canonical_order(p)
     kind, partner, color = [], [], []
@@ -174,7 +178,7 @@ def html_numbers(r, resp, settings) -> str:
 # --------------------------------------------------------------------------------------------------
 
 
-def pole_text(poles) -> str:
+def pole_text(poles: ArrayLike) -> str:
     """The pole box's text: the compact form the CLI prints (``-5, -4.1, -5±3j``), which the box reads back."""
     return ripjax.format_poles(poles, compact=True)
 

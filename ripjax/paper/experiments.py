@@ -11,6 +11,7 @@ Each experiment is one vmapped call over all 21 starts and both controllers
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import jax.numpy as jnp
 import numpy as np
@@ -19,6 +20,9 @@ from ..linearize import linearize
 from ..metrics import FAIL_ANGLE, axis_states, max_pendulum_angle_table
 from ..params import PAPER_PARAMS, Params
 from ..place import C1, C2, place
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ["PAPER_ANGLES", "EXPERIMENT_AXIS", "paper_gains", "ExperimentResult", "run_experiment"]
 
@@ -64,10 +68,10 @@ def run_experiment(
     gains: dict | None = None,
     *,
     params: Params = PAPER_PARAMS,
-    angles=PAPER_ANGLES,
+    angles: ArrayLike = PAPER_ANGLES,
     t_final: float = 5.0,
     dt: float = 1e-3,
-    u_max=None,
+    u_max: float | None = None,
 ) -> ExperimentResult:
     """Run experiment 1 (arm angle) or 2 (pendulum angle) for all gains in one vmapped call."""
     if number not in EXPERIMENT_AXIS:

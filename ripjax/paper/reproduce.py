@@ -23,6 +23,7 @@ import math
 import os
 import platform
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -34,6 +35,9 @@ from ..metrics import FAIL_ANGLE, axis_grid, axis_states, reach_from_mask, settl
 from ..params import PAPER_PARAMS, Params
 from . import printed as paper
 from .experiments import ExperimentResult, paper_gains, run_experiment
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable
 
 __all__ = [
     "RESPONSE_STARTS",
@@ -225,7 +229,7 @@ def _responses(gains: dict, params: Params, t_final: float, dt: float):
 
 
 def compute_reproduction(*, params: Params = PAPER_PARAMS, dt: float = 1e-3, t_final: float = 5.0,
-                         progress=None) -> Reproduction:
+                         progress: Callable[[str], None] | None = None) -> Reproduction:
     """Run the whole reproduction and return it as data (five ``progress(message)`` steps)."""
     step = progress or (lambda msg: None)
     settings = {
@@ -355,7 +359,7 @@ def _verdict_word(agrees) -> str:
     return "—" if agrees is None else "agrees" if agrees else "disagrees"
 
 
-def claims_markdown(claims) -> str:
+def claims_markdown(claims: Iterable) -> str:
     """The claim records (:class:`Claim` or their dicts) as a Markdown pipe table, the verdict
     (``agrees`` / ``disagrees`` / ``—``) in the last column."""
     lines = ["| claim | paper | ripjax measures | note | verdict |", "|---|---|---|---|---|"]
@@ -374,7 +378,7 @@ def _write_csv(path: Path, header, rows) -> Path:
     return path
 
 
-def write_data(rep: Reproduction, out_dir) -> list:
+def write_data(rep: Reproduction, out_dir: str | os.PathLike[str]) -> list:
     """Write :data:`DATA_FILES` of ``rep`` into ``out_dir`` (created if missing); returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -399,8 +403,9 @@ def linearization_rows_of(rep: Reproduction) -> list:
             for r in rep.linearization["rows"]]
 
 
-def reproduce(out_dir, *, params: Params = PAPER_PARAMS, dt: float = 1e-3, t_final: float = 5.0, progress=None,
-              figures=None) -> dict:
+def reproduce(out_dir: str | os.PathLike[str], *, params: Params = PAPER_PARAMS, dt: float = 1e-3, t_final: float = 5.0,
+              progress: Callable[[str], None] | None = None,
+              figures: Callable[[Reproduction, str | os.PathLike[str]], list] | None = None) -> dict:
     """Compute the reproduction, write its data files into ``out_dir`` and return ``summary.json``'s record.
 
     ``figures``: a callable ``figures(reproduction, out_dir)`` run after the data are written, or

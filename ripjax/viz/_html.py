@@ -8,6 +8,12 @@ import html
 import io
 from importlib import resources
 from string import Template
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from matplotlib.figure import Figure
 
 __all__ = ["Html", "esc", "page_template", "html_table", "img_tag", "html_figure", "png_bytes"]
 
@@ -16,7 +22,7 @@ class Html(str):
     """Text that is already HTML (not escaped again)."""
 
 
-def esc(v) -> str:
+def esc(v: object) -> str:
     return v if isinstance(v, Html) else html.escape(str(v))
 
 
@@ -24,7 +30,8 @@ def page_template(name: str) -> Template:
     return Template(resources.files("ripjax.viz").joinpath("templates", name).read_text(encoding="utf-8"))
 
 
-def html_table(head, rows, *, cls: str = "", group=None) -> Html:
+def html_table(head: Iterable, rows: Iterable[Iterable], *, cls: str = "",
+               group: Iterable[tuple[str, int]] | None = None) -> Html:
     """An HTML table: ``head`` a list of header cells, ``rows`` lists of cells; a cell is text or a
     ``(text, css_class)`` pair.  ``group``: an optional first header row of ``(text, colspan)``; a
     group of one column spans both header rows (and has no entry in ``head``)."""
@@ -50,7 +57,7 @@ def html_figure(data: bytes, caption: str, mime: str = "image/png") -> Html:
     return Html(f"<figure>{img_tag(data, mime, caption)}<figcaption>{html.escape(caption)}</figcaption></figure>")
 
 
-def png_bytes(fig) -> bytes:
+def png_bytes(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     return buf.getvalue()

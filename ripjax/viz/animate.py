@@ -21,17 +21,22 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from ..params import PAPER_PARAMS, Params
 from .style import FAIL_COLOR
 
+if TYPE_CHECKING:
+    import os
+
+    from numpy.typing import ArrayLike
+
 __all__ = ["frame_indices", "fall_times", "render_animation", "animate"]
 
 
-def frame_indices(t, fps: float) -> np.ndarray:
+def frame_indices(t: ArrayLike, fps: float) -> np.ndarray:
     """Indices into the uniform time grid ``t`` nearest to ``0, 1/fps, 2/fps, ...`` up to ``t[-1]``."""
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size < 2:
@@ -57,7 +62,7 @@ def _check_runs(t, runs) -> dict:
     return data
 
 
-def fall_times(t, runs: dict) -> dict:
+def fall_times(t: ArrayLike, runs: dict) -> dict:
     """``{label: time}`` at which each run of ``runs`` (``{label: (x, u)}``) fell (``|x2|`` first reached
     pi) or blew up, ``None`` where it held: the times :func:`render_animation` marks "fell at t = ..."."""
     from .responses import run_arrays
@@ -67,9 +72,9 @@ def fall_times(t, runs: dict) -> dict:
 
 
 def render_animation(
-    t,
+    t: ArrayLike,
     runs: dict,
-    path,
+    path: str | os.PathLike[str],
     *,
     params: Params = PAPER_PARAMS,
     fps: float = 25.0,
@@ -292,8 +297,9 @@ def _draw_frame(scene: _Scene, i: int, artists: dict, traces: dict) -> None:
         fu.set_data(t[j: i + 1], u[j: i + 1])
 
 
-def animate(gains: dict, x0, path, *, params: Params = PAPER_PARAMS, t_final: float = 5.0, dt: float = 1e-3,
-            u_max=None, fps: float = 25.0, title: str = "", dpi: int = 80, progress=None) -> Path:
+def animate(gains: dict, x0: ArrayLike, path: str | os.PathLike[str], *, params: Params = PAPER_PARAMS,
+            t_final: float = 5.0, dt: float = 1e-3, u_max: float | None = None, fps: float = 25.0, title: str = "",
+            dpi: int = 80, progress: Callable[[int, int], None] | None = None) -> Path:
     """Simulate each gain of ``gains`` (``{label: K}``) from ``x0`` and write the GIF (see :func:`render_animation`).
 
     Example:

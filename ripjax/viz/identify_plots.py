@@ -13,7 +13,7 @@ def _thin(n: int, most: int = 4000) -> slice:
     return slice(None, None, max(1, n // most))
 
 
-def plot_fit(logs, simulated, title: str = "") -> Figure:
+def plot_fit(logs: list, simulated: list, title: str = "") -> Figure:
     """Per log (a row): arm and pendulum angles measured (grey) and simulated by the fitted plant (colour),
     and the residuals of both (mrad).  ``logs``: :class:`~ripjax.identify.logs.Log`; ``simulated``: (N, 2) each."""
     n = len(logs)

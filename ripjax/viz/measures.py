@@ -8,10 +8,15 @@ figures' pendulum starts) and :data:`REGION_PLANE` (the region maps' plane).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..params import Params
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable
+    from typing import Any
 
 __all__ = ["controller_measures", "region_categories", "limit_key", "limit_text", "LIMITS", "SWEEP_ANGLES",
            "REGION_PLANE"]
@@ -35,11 +40,11 @@ def _linearize_jit(params: Params):
     return tuple(np.asarray(M) for M in jax.jit(linearize)(params))
 
 
-def limit_key(u_max) -> str:
+def limit_key(u_max: float | None) -> str:
     return "none" if u_max is None else f"{float(u_max):g}"
 
 
-def limit_text(u_max) -> str:
+def limit_text(u_max: float | None) -> str:
     return "no voltage limit" if u_max is None else f"|u| ≤ {float(u_max):g} V"
 
 
@@ -54,16 +59,16 @@ def _plane_states(plane, nx: int, ny: int):
     return xs, ys, x0
 
 
-def region_categories(v, ny: int, nx: int) -> np.ndarray:
+def region_categories(v: Any, ny: int, nx: int) -> np.ndarray:
     """The region-map categories (:func:`ripjax.viz.plots.outcome_categories`) of a grid of verdicts."""
     from .regions import outcome_categories
 
     return outcome_categories(v).reshape(ny, nx)
 
 
-def controller_measures(pole_sets: dict, params: Params, *, limits=LIMITS, resolution: float = 1e-3,
-                        t_final: float = 5.0, dt: float = 1e-3, n_box: int = 1024, region_points=(49, 33),
-                        step=None) -> dict:
+def controller_measures(pole_sets: dict, params: Params, *, limits: Iterable[float | None] = LIMITS,
+                        resolution: float = 1e-3, t_final: float = 5.0, dt: float = 1e-3, n_box: int = 1024,
+                        region_points: tuple[int, int] = (49, 33), step: Callable[[str], None] | None = None) -> dict:
     """Measures of each pole set of ``pole_sets`` (``{name: poles}``) on ``params`` under each limit.
 
     Returns ``{name: {"K": [...], "by_limit": {"none" | "10": measures}}}``; per limit (one

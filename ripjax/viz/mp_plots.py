@@ -4,12 +4,20 @@ set (the report's sweeps, :func:`plot_mp_panels`)."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ..closed_loop import FAIL_ANGLE
 from .style import FAIL_COLOR, _axis_label, _colors, _runs, new_figure
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from matplotlib.figure import Figure
+    from numpy.typing import ArrayLike
 
 __all__ = ["plot_mp_sweep", "plot_mp_lines", "plot_mp_panels"]
 
@@ -42,7 +50,8 @@ def _coincide(mp: dict) -> list:
     return pairs
 
 
-def plot_mp_sweep(angles, mp: dict, axis: str, *, title: str = "", highlight=(), highlight_labels=None, log=False):
+def plot_mp_sweep(angles: ArrayLike, mp: dict, axis: str, *, title: str = "", highlight: Iterable[float] = (),
+                  highlight_labels: list[str] | None = None, log: bool = False) -> Figure:
     """MP (eq. 27) against the initial angle, one marker series per controller (Figs. 11 and 13).
 
     Held starts (MP < pi) are markers joined by thin lines (never across a fall); starts where the
@@ -113,7 +122,8 @@ def plot_mp_sweep(angles, mp: dict, axis: str, *, title: str = "", highlight=(),
     return fig
 
 
-def plot_mp_lines(values, mp: dict, axis: str, *, title: str = "", log=False, caught=None):
+def plot_mp_lines(values: ArrayLike, mp: dict, axis: str, *, title: str = "", log: bool = False,
+                  caught: dict | None = None) -> Figure:
     """MP against a dense line of starts (a sweep of many points), one curve per controller.
 
     Top: MP of the held starts (a gap where the pendulum fell), the line MP = pi if any fell.  Below:
@@ -178,7 +188,8 @@ def _held_interval(values, ok):
     return held_interval(values, ok)
 
 
-def plot_mp_panels(angles, mp: dict, caught: dict, *, title: str = "", reference: str = "C2", ncols: int = 2):
+def plot_mp_panels(angles: ArrayLike, mp: dict, caught: dict, *, title: str = "", reference: str = "C2",
+                   ncols: int = 2) -> Figure:
     """MP against the start, one small panel per pole set, so that curves which coincide (MP = |x2(0)|
     for every held pendulum start) are still told apart: each panel shades where its set caught
     (green), held only (orange) and fell (grey), names its held and caught intervals, and shows

@@ -11,12 +11,19 @@ reproduction into a folder (data and figures).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..paper.reproduce import RESPONSE_STARTS, Reproduction, reproduce
 from ..params import PAPER_PARAMS, Params
 from .mp_plots import plot_mp_sweep
 from .responses import plot_responses
 from .style import save
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Callable
+
+    from matplotlib.figure import Figure
 
 __all__ = ["FIGURE_FILES", "mp_figure", "response_figure", "write_figures", "write_reproduction"]
 
@@ -35,7 +42,7 @@ def _response_fig_number(number: int) -> int:
     return 10 + 2 * number
 
 
-def mp_figure(rep: Reproduction, number: int):
+def mp_figure(rep: Reproduction, number: int) -> Figure:
     """Fig. 11 (``number = 1``) or Fig. 13 (``number = 2``): MP of the 21 starts, C1 and C2."""
     res = rep.experiments[number]
     fig_no = _response_fig_number(number)
@@ -45,7 +52,7 @@ def mp_figure(rep: Reproduction, number: int):
                          title=f"Experiment {number}: MP vs initial {_WHAT[number]} angle (cf. Fig. {fig_no - 1})")
 
 
-def response_figure(rep: Reproduction, number: int):
+def response_figure(rep: Reproduction, number: int) -> Figure:
     """Fig. 12 (``number = 1``) or Fig. 14 (``number = 2``): responses from :data:`RESPONSE_STARTS`."""
     runs = rep.responses[number]
     t = next(iter(runs.values()))[0].t
@@ -54,7 +61,7 @@ def response_figure(rep: Reproduction, number: int):
                           title=f"Closed-loop responses, experiment {number} (cf. Fig. {_response_fig_number(number)})")
 
 
-def write_figures(rep: Reproduction, out_dir) -> list:
+def write_figures(rep: Reproduction, out_dir: str | os.PathLike[str]) -> list:
     """Write Figs. 11-14 (:data:`FIGURE_FILES`) of ``rep`` into ``out_dir``; returns the paths."""
     out = Path(out_dir)
     return [
@@ -65,8 +72,8 @@ def write_figures(rep: Reproduction, out_dir) -> list:
     ]
 
 
-def write_reproduction(out_dir, *, params: Params = PAPER_PARAMS, dt: float = 1e-3, t_final: float = 5.0,
-                       progress=None) -> dict:
+def write_reproduction(out_dir: str | os.PathLike[str], *, params: Params = PAPER_PARAMS, dt: float = 1e-3,
+                       t_final: float = 5.0, progress: Callable[[str], None] | None = None) -> dict:
     """The paper's reproduction into ``out_dir``: data files and Figs. 11-14 (``ripjax reproduce``).
 
     ``progress(message)`` is called before each of six steps.  Returns the record written as

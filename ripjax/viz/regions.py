@@ -4,12 +4,21 @@ the verdicts (:func:`outcome_categories`)."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ..closed_loop import BLEW_UP, FAIL_ANGLE
 from .style import _axis_label, new_figure, poles_label
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from numpy.typing import ArrayLike
 
 __all__ = ["CAUGHT", "HELD_NOT_CAUGHT", "FELL", "OUTCOME_LABELS", "outcome_categories", "plot_region_map",
            "plot_region_maps", "region_legend_handles"]
@@ -26,7 +35,8 @@ _OUTCOME_COLORS = {CAUGHT: "#1b9e77", HELD_NOT_CAUGHT: "#fdb863", FELL: "#e3e3e3
 _HELD_ONLY_LABEL = "held (MP < π); settling not evaluated"
 
 
-def outcome_categories(v=None, *, held=None, caught=None, mp=None) -> np.ndarray:
+def outcome_categories(v: Any = None, *, held: ArrayLike | None = None, caught: ArrayLike | None = None,
+                       mp: ArrayLike | None = None) -> np.ndarray:
     """The region-map category of every start: :data:`CAUGHT`, :data:`HELD_NOT_CAUGHT` or :data:`FELL`.
 
     From a :class:`ripjax.metrics.Verdicts` (``v``), from ``held``/``caught`` masks, or from ``mp``
@@ -56,8 +66,9 @@ def _region_title(title: str, poles, cat, settled_known: bool = True) -> str:
     return f"{head}\n{share}" if head else share
 
 
-def plot_region_map(xs, ys, mp=None, xlabel: str = "x1", ylabel: str = "x2", title: str = "", *, ax=None,
-                    categories=None, poles=None, legend: bool = True):
+def plot_region_map(xs: ArrayLike, ys: ArrayLike, mp: ArrayLike | None = None, xlabel: str = "x1", ylabel: str = "x2",
+                    title: str = "", *, ax: Axes | None = None, categories: ArrayLike | None = None,
+                    poles: ArrayLike | None = None, legend: bool = True) -> Figure:
     """A map of the outcome over a grid of initial states: caught / held but not caught / fell.
 
     Args:
@@ -137,7 +148,8 @@ def _check_grid(a, xs, ys, what):
         raise ValueError(f"a region map needs at least 2 points per axis, got {xs.size} x {ys.size}")
 
 
-def plot_region_maps(xs, ys, panels: dict, xlabel: str, ylabel: str, *, title: str = "", ncols=None):
+def plot_region_maps(xs: ArrayLike, ys: ArrayLike, panels: dict, xlabel: str, ylabel: str, *, title: str = "",
+                     ncols: int | None = None) -> Figure:
     """Several region maps side by side with one shared legend.
 
     ``panels``: ``{name: (categories (ny, nx), poles or None)}``.  Returns the figure.

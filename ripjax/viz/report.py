@@ -22,6 +22,7 @@ import html
 import json
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,16 +33,20 @@ from .measures import LIMITS, REGION_PLANE, SWEEP_ANGLES, controller_measures, l
 from .mp_plots import plot_mp_panels
 from .recorded import load_optimized_sets, recorded_table
 
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Callable
+
 __all__ = ["build_report", "check_reproduction_dir", "controller_measures", "region_categories", "recorded_table",
            "plot_mp_panels", "packaged_optimized_path", "REPRODUCTION_FILES", "LIMITS", "SWEEP_ANGLES", "REGION_PLANE"]
 """The report's own names and, for the callers that import them from here, those of its parts:
-:mod:`~ripjax.viz.measures`, :mod:`~ripjax.viz.recorded`, :mod:`~ripjax.viz.mp_plots`."""
+``measures.py``, ``recorded.py``, ``mp_plots.py``."""
 
 REPRODUCTION_FILES = ("summary.json", "paper_vs_ripjax.md", "linearization_check.csv")
 """The files a reproduction folder must hold for the report."""
 
 
-def check_reproduction_dir(path) -> Path:
+def check_reproduction_dir(path: str | os.PathLike[str]) -> Path:
     """Raise a one-line ``ValueError`` unless ``path`` holds a reproduction (see :data:`REPRODUCTION_FILES`)."""
     p = Path(path)
     if not p.is_dir():
@@ -234,9 +239,11 @@ def _linearization_parts(lin: dict) -> dict:
             "linearization_table": html_table(["entry", "paper", "ripjax", "match", "note"], rows)}
 
 
-def build_report(out_dir, *, reproduction_dir=None, optimized_path=None, params: Params | None = None, gif=None,
-                 progress=None, command: str = "", reach_resolution: float = 1e-3, n_box: int = 1024,
-                 region_points=(49, 33)) -> Path:
+def build_report(out_dir: str | os.PathLike[str], *, reproduction_dir: str | os.PathLike[str] | None = None,
+                 optimized_path: str | os.PathLike[str] | None = None, params: Params | None = None,
+                 gif: str | os.PathLike[str] | None = None, progress: Callable[[str], None] | None = None,
+                 command: str = "", reach_resolution: float = 1e-3, n_box: int = 1024,
+                 region_points: tuple[int, int] = (49, 33)) -> Path:
     """Write ``out_dir/report.html`` and return its path.
 
     Args:

@@ -4,12 +4,19 @@ up to its fall, faded a moment after it, and the scales come from the runs that 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.lines import Line2D
 
 from ..closed_loop import FAIL_ANGLE, HELD
 from .style import FAIL_COLOR, _colors, new_figure
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    from matplotlib.figure import Figure
+    from numpy.typing import ArrayLike
 
 __all__ = ["plot_responses", "run_arrays"]
 
@@ -18,7 +25,7 @@ _FALL_TAIL_S = 0.25
 """How long a fallen run is drawn (faded) after its fall."""
 
 
-def run_arrays(run, t):
+def run_arrays(run: Any, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, float | None]:
     """``(x, u, event_time)`` of a run given as a :class:`~ripjax.closed_loop.Trajectory` or an ``(x, u)``
     pair on the time grid ``t``; ``event_time`` is when the run fell (``|x2|`` first reached pi) or blew
     up (a non-finite sample), ``None`` if it held."""
@@ -38,7 +45,8 @@ def _span(arrays, pad=0.08, floor=1e-3):
     return lo - pad * width, hi + pad * width
 
 
-def plot_responses(t, trajectories: dict, starts, *, title: str = "", u_max=None):
+def plot_responses(t: ArrayLike, trajectories: dict, starts: list[str], *, title: str = "",
+                   u_max: float | None = None) -> Figure:
     """Arm angle, pendulum angle and motor voltage against time (Figs. 12 and 14).
 
     Args:

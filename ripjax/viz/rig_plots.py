@@ -12,10 +12,16 @@ directly and returns it.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from ..rig import RigProfile
 
 __all__ = ["RigRun", "plot_rig_response", "ZOOM_ANGLE_SAMPLES", "ZOOM_RATE_S"]
 
@@ -43,7 +49,8 @@ class RigRun:
 
     __slots__ = ("title", "t_k", "theta", "v", "u", "t", "x")
 
-    def __init__(self, title, t_k, theta, v, u, t, x):
+    def __init__(self, title: str, t_k: np.ndarray, theta: np.ndarray, v: np.ndarray, u: np.ndarray, t: np.ndarray,
+                 x: np.ndarray):
         self.title = str(title)
         self.t_k, self.theta, self.v, self.u, self.t, self.x = (np.asarray(a, dtype=float)
                                                                for a in (t_k, theta, v, u, t, x))
@@ -74,8 +81,8 @@ def _encoder_levels(ax, q, ylim, max_levels=60):
             ax.axhline(n * q, color=MEASURED_COLOR, lw=0.4, alpha=0.35, zorder=0)
 
 
-def plot_rig_response(runs, *, rig, title: str = "", zoom_angle_samples: int = ZOOM_ANGLE_SAMPLES,
-                      zoom_rate_s: float = ZOOM_RATE_S) -> Figure:
+def plot_rig_response(runs: Iterable[RigRun], *, rig: RigProfile, title: str = "",
+                      zoom_angle_samples: int = ZOOM_ANGLE_SAMPLES, zoom_rate_s: float = ZOOM_RATE_S) -> Figure:
     """Measured against true angles, estimated against true rates, and the held voltage, per run.
 
     Args:

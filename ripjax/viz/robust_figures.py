@@ -10,9 +10,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .style import new_figure
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["robust_figure"]
 
@@ -20,7 +25,7 @@ _COLOURS = ("black", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:r
 
 
 def robust_figure(designs: dict, histories: dict | None = None, responses: dict | None = None, *,
-                  targets=(0.72, 0.60)):
+                  targets: tuple[float, float] = (0.72, 0.60)) -> Figure:
     """``designs``: ``{label: rig_measures dict}``; ``histories``: ``{label: [(wall_s, train_hard), ...]}``;
     ``responses``: ``{label: (t, x1, caption)}``.  A history or response whose label starts with a design's
     label has that design's colour.  Returns the matplotlib figure."""

@@ -18,6 +18,10 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import os
 
 __all__ = ["find_chromium", "screenshot", "page_width", "main"]
 
@@ -40,8 +44,8 @@ def _run(browser: str, args: list, timeout: float) -> subprocess.CompletedProces
         return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
 
 
-def screenshot(html_path, png_path, *, width: int = 1000, height: int = 2000, chromium: str | None = None,
-               timeout: float = 120.0) -> Path:
+def screenshot(html_path: str | os.PathLike[str], png_path: str | os.PathLike[str], *, width: int = 1000,
+               height: int = 2000, chromium: str | None = None, timeout: float = 120.0) -> Path:
     """Render ``html_path`` at ``width`` x ``height`` CSS pixels into ``png_path``; returns the PNG path."""
     browser = chromium or find_chromium()
     if browser is None:
@@ -55,7 +59,8 @@ def screenshot(html_path, png_path, *, width: int = 1000, height: int = 2000, ch
     return png
 
 
-def page_width(html_path, *, width: int = 1000, chromium: str | None = None, timeout: float = 120.0) -> tuple:
+def page_width(html_path: str | os.PathLike[str], *, width: int = 1000, chromium: str | None = None,
+               timeout: float = 120.0) -> tuple:
     """``(page, hidden)`` in a window ``width`` CSS px wide: the page's scroll width (larger than ``width``
     means the page overflows the window) and the most any element's content overflows its own box
     (a table wider than its scrolling column; 0 when everything fits)."""
@@ -79,7 +84,7 @@ def page_width(html_path, *, width: int = 1000, chromium: str | None = None, tim
     return int(m.group(1)), int(m.group(2))
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m ripjax.viz.screenshot", description=__doc__.split("\n\n")[0])
     ap.add_argument("html", help="the page to render (e.g. report/report.html)")
     ap.add_argument("--out", default=".", help="folder for the PNGs (default: here)")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,12 @@ from ..search.space import DEFAULT_BOX
 from .regions import outcome_categories, plot_region_maps
 from .responses import plot_responses
 from .style import new_figure, poles_label, save
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Iterable
+
+    from matplotlib.figure import Figure
 
 __all__ = ["write_table", "make_figures", "setting_title", "pole_figure", "training_figure", "PLANES"]
 
@@ -39,7 +46,7 @@ PLANES = [("x1", "x2", (-math.pi, math.pi), (-math.pi / 2, math.pi / 2)),
 """The planes of the region maps: (horizontal state, vertical state, its range, its range)."""
 
 
-def setting_title(name: str, u_max=None) -> str:
+def setting_title(name: str, u_max: float | None = None) -> str:
     """Words for a setting name: ``u_max_10`` -> ``"|u| ≤ 10 V"``, ``caught`` -> ``"objective: caught,
     no voltage limit"``; the voltage limit comes from ``u_max`` (or the name)."""
     m = re.search(r"u_max_([0-9.]+)", name)
@@ -62,7 +69,7 @@ def _cell(text: str) -> str:
     return str(text).replace("|", "\\|")
 
 
-def write_table(summary: dict, path) -> str:
+def write_table(summary: dict, path: str | os.PathLike[str]) -> str:
     """The comparison table (Markdown) of every setting and method; written to ``path`` and returned.
 
     Per pole set: held and caught fractions of the validation set, the x2 and x1 reaches for both
@@ -114,8 +121,9 @@ def _u_max(runs: dict):
     return runs["gradient"]["u_max"]
 
 
-def make_figures(summary: dict, out_dir, which=("regions", "poles", "training", "response"), *,
-                 grid=(121, 81)) -> list:
+def make_figures(summary: dict, out_dir: str | os.PathLike[str],
+                 which: Iterable[str] = ("regions", "poles", "training", "response"), *,
+                 grid: tuple[int, int] = (121, 81)) -> list:
     """Write the figures of every setting into ``out_dir``; returns the paths written."""
     out_dir = Path(out_dir)
     written = []
@@ -169,7 +177,7 @@ def _multiplicities(p: np.ndarray, tol: float = 0.1):
     return out
 
 
-def pole_figure(runs: dict, name: str):
+def pole_figure(runs: dict, name: str) -> Figure:
     """The closed-loop poles of every method of one setting, with the design box (returns the figure)."""
     from matplotlib.patches import Rectangle
     from matplotlib.ticker import FixedLocator, NullFormatter
@@ -216,7 +224,7 @@ def pole_figure(runs: dict, name: str):
     return fig
 
 
-def training_figure(runs: dict, name: str):
+def training_figure(runs: dict, name: str) -> Figure:
     """The validation share of the search's objective (held, or caught) against its wall-clock, the reported
     iterate starred (the figure)."""
     fig = new_figure((8.6, 4.6))

@@ -6,9 +6,16 @@ ripjax) with :func:`save` to write it."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    import os
+    from typing import Any
+
+    from numpy.typing import ArrayLike
 
 __all__ = ["FAIL_COLOR", "controller_color", "new_figure", "save", "poles_label"]
 
@@ -46,13 +53,13 @@ def _colors(names) -> dict:
     return {n: controller_color(n, idx[n]) for n in names}
 
 
-def new_figure(figsize=(7.0, 4.2), **kw) -> Figure:
+def new_figure(figsize: tuple[float, float] = (7.0, 4.2), **kw: Any) -> Figure:
     """A pyplot-free figure (constrained layout unless ``layout`` is given)."""
     kw.setdefault("layout", "constrained")
     return Figure(figsize=figsize, **kw)
 
 
-def save(fig: Figure, path, *, dpi: int = 130, metadata=None) -> Path:
+def save(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 130, metadata: dict | None = None) -> Path:
     """Write ``fig`` as PNG (folders created) and return the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -73,7 +80,7 @@ def _runs(mask):
 
 
 
-def poles_label(poles, digits: int = 4) -> str:
+def poles_label(poles: ArrayLike, digits: int = 4) -> str:
     """Poles rounded to ``digits`` significant digits, conjugate pairs once: ``"-7.959, -49.94, -1.003±0.004535j"``."""
     from ..poles import format_poles
 
