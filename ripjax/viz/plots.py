@@ -1,11 +1,11 @@
 """Figures in the manner of the paper's Figs. 11-14, and region maps (matplotlib, PNG): one name for the
 plotting modules, each of one concept.
 
-* :mod:`~ripjax.viz.style`: colours (C1 blue, C2 black, red kept for failure), labels, :func:`new_figure`,
+* ``style.py``: colours (C1 blue, C2 black, red kept for failure), labels, :func:`new_figure`,
   :func:`save`;
-* :mod:`~ripjax.viz.mp_plots`: MP against the start (:func:`plot_mp_sweep`, :func:`plot_mp_lines`);
-* :mod:`~ripjax.viz.responses`: responses against time (:func:`plot_responses`, :func:`run_arrays`);
-* :mod:`~ripjax.viz.regions`: region maps and their categories (:func:`plot_region_map`,
+* ``mp_plots.py``: MP against the start (:func:`plot_mp_sweep`, :func:`plot_mp_lines`);
+* ``responses.py``: responses against time (:func:`plot_responses`, :func:`run_arrays`);
+* ``regions.py``: region maps and their categories (:func:`plot_region_map`,
   :func:`plot_region_maps`, :func:`outcome_categories`).
 
 Every function builds a :class:`matplotlib.figure.Figure` directly (no pyplot state, no backend
