@@ -241,38 +241,41 @@ def summarise(name, runs):
                          "final_train": r[m]["final_train"], "wall_s": cv[-1]["wall_s"], "evals": cv[-1]["evals"],
                          "heldout_at_cma_end": at_end[-1] if at_end else None,
                          "time_to_cma_level": level_time(cv, level), "cma_level": level,
-                         "gradient_share": r[m].get("gradient_share")})
+                         "gradient_share": r[m].get("gradient_share"),
+                         "gradient_wall_s": r[m].get("gradient_wall_s")})
     return rows
 
 
 def figure(name, runs, path):
+    """Left: best held-out score against wall-clock; right: against evaluation equivalents (the budget)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=120)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), dpi=120, sharey=True)
     colors = {"cmaes": "tab:blue", "hybrid": "tab:red"}
     styles = ["-", "--", ":"]
-    for i, (seed, r) in enumerate(sorted(runs.items())):
-        for m in ("cmaes", "hybrid"):
-            cv = r[m]["curve"]
-            ax.step([e["wall_s"] for e in cv], [e["heldout"] for e in cv], where="post", color=colors[m],
-                    ls=styles[i % 3], label=f"{'CMA-ES' if m == 'cmaes' else 'hybrid (gradient, then CMA-ES)'}, "
-                                            f"seed {seed}")
-            if m == "hybrid":
+    for ax, xkey in zip(axes, ("wall_s", "evals"), strict=True):
+        for i, (seed, r) in enumerate(sorted(runs.items())):
+            for m in ("cmaes", "hybrid"):
+                cv = r[m]["curve"]
+                ax.step([e[xkey] for e in cv], [e["heldout"] for e in cv], where="post", color=colors[m],
+                        ls=styles[i % 3], label=f"{'CMA-ES' if m == 'cmaes' else 'hybrid (gradient, then CMA-ES)'}"
+                                                f", seed {seed}")
                 g = [e for e in cv if e.get("phase") == "gradient"]
                 if g:
-                    ax.plot(g[-1]["wall_s"], g[-1]["heldout"], "o", color=colors[m], ms=4)
-    ax.set_xlabel("wall-clock [s] (compilation included; held-out scoring not counted)")
-    ax.set_ylabel("best iterate's held-out score")
-    ax.set_title(f"{name}: held-out score of the best-by-training iterate (dot: end of the gradient phase)",
-                 fontsize=9)
+                    ax.plot(g[-1][xkey], g[-1]["heldout"], "o", color=colors[m], ms=4)
+        ax.grid(alpha=0.3)
+    axes[0].set_xlabel("wall-clock [s] (compilation included; held-out scoring not counted)")
+    axes[1].set_xlabel("evaluation equivalents (a gradient rollout counts 4)")
+    axes[0].set_ylabel("best-by-training iterate's held-out score")
+    fig.suptitle(f"{name}: held-out score of the best-by-training iterate (dot: end of the gradient phase)",
+                 fontsize=10)
     lo = min(e["heldout"] for r in runs.values() for m in ("cmaes", "hybrid") for e in r[m]["curve"][1:])
     hi = max(e["heldout"] for r in runs.values() for m in ("cmaes", "hybrid") for e in r[m]["curve"])
-    ax.set_ylim(max(0.0, lo - 0.02), hi + 0.01)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    axes[0].set_ylim(max(0.0, lo - 0.02), hi + 0.01)
+    axes[1].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -288,6 +291,23 @@ def table(all_rows, meta) -> str:
         lines.append(f"| {r['setting']} | {r['method']} | {r['seed']} | {f(r['heldout_at_cma_end'])} | "
                      f"{f(r['final_heldout'])} | {f(r['final_train'])} | {f(r['wall_s'], 1)} | "
                      f"{f(r['time_to_cma_level'], 1)} (level {r['cma_level']:.4f}) | {f(r['gradient_share'], 2)} |")
+    lines += ["", "Per setting (means over the seeds; the target columns: the hybrid's held-out score at the end of "
+              "CMA-ES's run against CMA-ES's, and the seeds in which it reached CMA-ES's mean final level within "
+              "half of that seed's CMA-ES wall-clock):", "",
+              "| setting | CMA-ES final held-out | hybrid final held-out | hybrid at CMA-ES's end "
+              "| CMA-ES wall-clock [s] | hybrid wall-clock [s] (gradient phase) "
+              "| hybrid reached the level in half CMA-ES's time |",
+              "|---|---|---|---|---|---|---|"]
+    for name in dict.fromkeys(r["setting"] for r in all_rows):
+        c = [r for r in all_rows if r["setting"] == name and r["method"] == "cmaes"]
+        h = [r for r in all_rows if r["setting"] == name and r["method"] == "hybrid"]
+        mean = lambda rs, k: sum(r[k] for r in rs) / len(rs)  # noqa: E731
+        half = sum(1 for a, b in zip(c, h, strict=True) if b["time_to_cma_level"] is not None
+                   and b["time_to_cma_level"] <= 0.5 * a["wall_s"])
+        gw = sum(r["gradient_wall_s"] for r in h) / len(h)
+        lines.append(f"| {name} | {mean(c, 'final_heldout'):.4f} | {mean(h, 'final_heldout'):.4f} | "
+                     f"{mean(h, 'heldout_at_cma_end'):.4f} | {mean(c, 'wall_s'):.1f} | {mean(h, 'wall_s'):.1f} "
+                     f"({gw:.1f}) | {half} of {len(h)} |")
     return "\n".join(lines) + "\n"
 
 
