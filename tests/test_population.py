@@ -1,7 +1,7 @@
 """The population search and the hybrid (issue 22): a vmapped population equals independent single searches,
-pruning copies the best members, the minibatch gradient is the library's gradient on its states and
-averages to the full-batch one, its direction climbs the hard fraction (central differences on other
-states), and the new default of ``ripjax optimize`` (the hybrid) runs within its evaluation budget."""
+pruning copies the best members, the members' minibatch gradients on disjoint halves average to the library's
+full-batch gradient, its direction climbs the hard fraction (central differences on other states), and the new
+default of ``ripjax optimize`` (the hybrid) runs within its evaluation budget."""
 
 import json
 
@@ -61,7 +61,7 @@ def test_pruning_copies_the_best_members_onto_the_worst(problem, vg):
     assert np.allclose(th[0], th[1])  # the worse member (the later one on a tie) is now a copy of the better one
 
 
-def test_the_minibatch_gradient_is_the_library_gradient_and_averages_to_the_full_batch(problem, vg):
+def test_the_minibatch_gradients_average_to_the_library_full_batch_gradient(problem, vg):
     theta = jnp.asarray(initial_theta("C2", 0), problem.dtype)
     temps = np.asarray(S.schedule(0), float)
     # two members on the two disjoint halves of the training states
