@@ -158,7 +158,7 @@ class HeldInput:
     """The plant under a constant input ``u`` over a step or a sample ``dt``: the ``loop`` that
     :func:`step` and :class:`OutcomeReduction` see (``rhs``, ``dt``, and ``control`` = the held input).
     The rig's plant stage (:func:`ripjax.rig.rig_rollout`) and the open-loop response to a logged voltage
-    (:func:`ripjax.identify.simulate_open_loop`) both integrate the plant through it."""
+    (``ripjax.identify.simulate_open_loop``) both integrate the plant through it."""
 
     def __init__(self, u, dt):
         self.u, self.dt = u, dt

@@ -133,18 +133,19 @@ def test_2_the_absurd_profile_is_refused_by_the_cli_before_any_work(here, capsys
 
 
 def test_2_the_rig_loop_turns_non_finite_measurements_into_blew_up(gains):
+    import jax
     import jax.numpy as jnp
 
-    from ripjax import rig as R
-    from ripjax.closed_loop import BLEW_UP
+    from ripjax.closed_loop import BLEW_UP, make_loop
+    from ripjax.rig import DEFAULT_RIG, rig_rollout
 
-    loop, _, x0, n, n_sub, _ = R._prepare(gains["C2"], np.array([[0, 0.1, 0, 0.0], [0, 0, 0, 0]]), R.DEFAULT_RIG,
-                                          ripjax.PAPER_PARAMS, 0.1, 1e-3, None)
+    loop = make_loop(gains["C2"], u_max=DEFAULT_RIG.u_max)
+    x0 = jnp.array([[0, 0.1, 0, 0.0], [0, 0, 0, 0]])
     for q in (0.0, math.nan):  # an encoder step that underflowed: every reading NaN
         for delay in (False, True):
-            rc = (jnp.asarray(R.DEFAULT_RIG.Ts), jnp.asarray(q), jnp.asarray(R.DEFAULT_RIG.a))
-            out = R._rig_batch(loop, rc, x0, None, n_samples=n // n_sub, n_sub=n_sub, delay=delay, batched=False)
-            assert np.all(np.asarray(out[1]) == BLEW_UP)
+            rc = (jnp.asarray(DEFAULT_RIG.Ts), jnp.asarray(q), jnp.asarray(DEFAULT_RIG.a))
+            out = jax.vmap(lambda x, rc=rc, delay=delay: rig_rollout(loop, rc, x, 100, 1, delay))(x0)  # 0.1 s
+            assert np.all(np.asarray(out.verdict) == BLEW_UP)
 
 
 # ---------------------------------------------------------------- 4. the rig profile loader: one line, no traceback

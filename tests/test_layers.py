@@ -17,6 +17,9 @@ PACKAGE = Path(__file__).resolve().parent.parent / "ripjax"
 LAYER = {"core": 0, "paper": 1, "search": 1, "identify": 1, "export": 1, "viz": 2, "cli": 3, "design": 3}
 """Rank of each layer; a module may import its own rank or lower."""
 
+CORE_PACKAGES = {"rig"}
+"""Folders of core itself (a module of core split by concept): ``ripjax/rig/`` is core, not a layer."""
+
 CORE_RULES = {
     "ripjax.model": {"allowed": {"ripjax.params", "ripjax._checks", "ripjax.errors", "ripjax.furuta"}},
     "ripjax.place": {"forbidden": {"ripjax.closed_loop", "ripjax.metrics"}},
@@ -33,7 +36,7 @@ def module_name(path: Path) -> str:
 
 def layer_of(module: str) -> str:
     parts = module.split(".")
-    if len(parts) > 2 or (len(parts) == 2 and (PACKAGE / parts[1]).is_dir()):
+    if (len(parts) > 2 or (len(parts) == 2 and (PACKAGE / parts[1]).is_dir())) and parts[1] not in CORE_PACKAGES:
         return parts[1]
     return "core"
 
