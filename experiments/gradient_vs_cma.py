@@ -4,6 +4,7 @@ evaluation budgets, three seeds, held-out scores against wall-clock (compilation
     nice -n 10 python experiments/gradient_vs_cma.py --settings ideal ideal_u_max_10 furuta_u_max_10 rig \
         --seeds 0 1 2 --n-train 256 --evaluations 121 --gradient-steps 40 --n-heldout 2048 --rig-states 32
     python experiments/gradient_vs_cma.py --report-only      # figures and table from the stored runs
+    python experiments/gradient_vs_cma.py --settings ideal --cache /tmp/rj-cache ...  # a warm compilation cache
     python experiments/gradient_vs_cma.py --estimators       # the gradient-estimator study (bias/variance)
     python experiments/gradient_vs_cma.py --population-cost  # one vmapped step of P members against P
 
@@ -442,6 +443,9 @@ def main(argv=None) -> int:
     ap.add_argument("--members", type=int, default=1)
     ap.add_argument("--one", nargs=4, metavar=("SETTING", "SEED", "METHOD", "OUT"),
                     help="run one method of one seed in this process and write its JSON to OUT (internal)")
+    ap.add_argument("--cache", default=None, metavar="DIR",
+                    help="a persistent compilation cache for every run (warmed by one unrecorded run per method "
+                         "first): a user's second run; results go to gvc_<setting>_warm.*")
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--estimators", action="store_true")
     ap.add_argument("--population-cost", action="store_true")
@@ -456,15 +460,32 @@ def main(argv=None) -> int:
     if args.population_cost:
         population_cost(args)
         return 0
+    if args.cache:
+        jax.config.update("jax_compilation_cache_dir", str(args.cache))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    tag = "_warm" if args.cache else ""
     if args.one:
         name, seed, method, dest = args.one
         r = run_rig(int(seed), args, method) if name == "rig" else run_ideal(name, int(seed), args, method)
         _write(Path(dest), json.dumps(r))
         return 0
-    meta = {"command": COMMAND, "machine": _machine(), "n_train": args.n_train, "evaluations": args.evaluations,
+    meta = {"command": COMMAND + (f" --cache {args.cache} (warm)" if args.cache else ""), "machine": _machine(),
+            "n_train": args.n_train, "evaluations": args.evaluations,
             "n_heldout": args.n_heldout}
+    def child(name, seed, method, dest):
+        cmd = [sys.executable, __file__, "--one", name, str(seed), method, str(dest)]
+        for flag in ("n_train", "n_heldout", "evaluations", "rig_plants", "rig_states", "gradient_steps", "members",
+                     "cache"):
+            if getattr(args, flag) is not None:
+                cmd += [f"--{flag.replace('_', '-')}", str(getattr(args, flag))]
+        subprocess.run(cmd, check=True)
+
     for name in args.settings:
-        path = SDIR / f"gvc_{name}.json"
+        path = SDIR / f"gvc_{name}{tag}.json"
+        if args.cache and not args.report_only and not path.exists():  # warm the cache: one run each, unrecorded
+            for method in ("cmaes", "hybrid"):
+                child(name, 99, method, SDIR / ".gvc_warmup.json")
+            (SDIR / ".gvc_warmup.json").unlink()
         if not args.report_only:
             runs = json.loads(path.read_text())["runs"] if path.exists() else {}
             for seed in args.seeds:
@@ -475,25 +496,21 @@ def main(argv=None) -> int:
                 # each method in a fresh process, so each pays its own compilation; alternate the order by seed
                 for method in (("cmaes", "hybrid") if seed % 2 == 0 else ("hybrid", "cmaes")):
                     dest = SDIR / f".gvc_{name}_{seed}_{method}.json"
-                    cmd = [sys.executable, __file__, "--one", name, str(seed), method, str(dest)]
-                    for flag in ("n_train", "n_heldout", "evaluations", "rig_plants", "rig_states", "gradient_steps",
-                                 "members"):
-                        cmd += [f"--{flag.replace('_', '-')}", str(getattr(args, flag))]
-                    subprocess.run(cmd, check=True)
+                    child(name, seed, method, dest)
                     runs[str(seed)][method] = json.loads(dest.read_text())
                     dest.unlink()
                 _write(path, json.dumps({"meta": meta, "runs": runs}))
     all_rows = []
     for name in args.settings:
-        path = SDIR / f"gvc_{name}.json"
+        path = SDIR / f"gvc_{name}{tag}.json"
         if not path.exists():
             continue
         data = json.loads(path.read_text())
-        figure(name, data["runs"], SDIR / f"gvc_{name}.png")
+        figure(name + (" (warm compilation cache)" if tag else ""), data["runs"], SDIR / f"gvc_{name}{tag}.png")
         all_rows += summarise(name, data["runs"])
         meta = data["meta"]
-    _write(SDIR / "gradient_vs_cma.md", table(all_rows, meta))
-    print((SDIR / "gradient_vs_cma.md").read_text())
+    _write(SDIR / f"gradient_vs_cma{tag}.md", table(all_rows, meta))
+    print((SDIR / f"gradient_vs_cma{tag}.md").read_text())
     return 0
 
 
