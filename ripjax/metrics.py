@@ -18,6 +18,7 @@ Definitions (the same on every path: library, CLI, report, search):
 from __future__ import annotations
 
 import dataclasses
+import enum
 from typing import NamedTuple
 
 import jax
@@ -51,6 +52,8 @@ __all__ = [
     "SettleTolerance",
     "DEFAULT_SETTLE",
     "Verdicts",
+    "Category",
+    "categories",
     "max_pendulum_angle",
     "max_pendulum_angle_table",
     "mp_and_final_state",
@@ -192,6 +195,26 @@ def mp_and_final_state(K, x0, *, params: Params = PAPER_PARAMS, t_final=5.0, dt=
     if x0.ndim != 2:
         raise InputError(f"x0 must have shape (N, 4), got shape {tuple(x0.shape)}")
     return _map(lambda xs: mp_batch(loop, xs, n_steps=n), x0)
+
+
+class Category(enum.IntEnum):
+    """What a start's run was, as the region maps show it: the one coding of the CLI's and the report's maps
+    and of the designer (issue 19, item 3).  Ordered from worst to best.  (The run's own verdict,
+    :data:`HELD` / :data:`FELL` / :data:`BLEW_UP`, is finer: a blown-up run is :attr:`FELL` here.)"""
+
+    FELL = 0
+    """fell (MP >= pi) or blew up"""
+    HELD = 1
+    """held (MP < pi), not settled at t_f"""
+    CAUGHT = 2
+    """caught: held and settled at t_f"""
+
+
+def categories(held, caught) -> np.ndarray:
+    """The :class:`Category` (int8) of every start from its ``held`` and ``caught`` masks (caught counts
+    only where held)."""
+    held, caught = np.asarray(held, dtype=bool), np.asarray(caught, dtype=bool)
+    return np.where(caught & held, Category.CAUGHT, np.where(held, Category.HELD, Category.FELL)).astype(np.int8)
 
 
 class Verdicts(NamedTuple):

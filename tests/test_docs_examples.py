@@ -33,8 +33,8 @@ SKIP = {
     "ripjax measure --poles C2 --out measures/c2": "no output shown (tests/test_cli_measure.py runs measure)",
     "ripjax measure --poles C2 --poles optimized:caught": "the same kernels as the example above it",
     "ripjax sweep --poles C1 --poles C2 --axis x1 x2": "a 61 x 41 grid; its words are the 1-D sweep's",
-    "ripjax identify examples/identify/srv02_log.csv.gz": "a 30 s fit, no output shown (tests/test_identify.py runs the "
-                                                          "round trip)",
+    "ripjax identify examples/identify/srv02_log.csv.gz":
+        "a 30 s fit, no output shown (tests/test_identify.py runs the round trip)",
 }
 """Command prefixes not run here, with the reason."""
 

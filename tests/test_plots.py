@@ -7,11 +7,9 @@ import pytest
 
 import ripjax
 from ripjax.closed_loop import FELL, HELD, Trajectory
-from ripjax.metrics import verdicts
+from ripjax.metrics import Category, verdicts
 from ripjax.viz.plots import (
-    CAUGHT,
     FAIL_COLOR,
-    HELD_NOT_CAUGHT,
     controller_color,
     outcome_categories,
     plot_mp_lines,
@@ -20,7 +18,6 @@ from ripjax.viz.plots import (
     plot_region_maps,
     plot_responses,
 )
-from ripjax.viz.plots import FELL as FELL_CATEGORY
 from ripjax.viz.search_figures import pole_figure, setting_title, training_figure
 
 # ----------------------------------------------------------------------------------------------
@@ -144,9 +141,9 @@ def test_region_map_categories_are_the_verdicts(small_grid):
     xs, ys, v = small_grid
     cat = outcome_categories(v).reshape(ys.size, xs.size)
     held, caught = v.held.reshape(cat.shape), v.caught.reshape(cat.shape)
-    assert np.array_equal(cat == CAUGHT, caught) and np.array_equal(cat == FELL_CATEGORY, ~held)
-    assert np.array_equal(cat == HELD_NOT_CAUGHT, held & ~caught)
-    assert {CAUGHT, HELD_NOT_CAUGHT, FELL_CATEGORY} <= set(np.unique(cat))  # this grid has all three
+    assert np.array_equal(cat == Category.CAUGHT, caught) and np.array_equal(cat == Category.FELL, ~held)
+    assert np.array_equal(cat == Category.HELD, held & ~caught)
+    assert {Category.CAUGHT, Category.HELD, Category.FELL} <= set(np.unique(cat))  # this grid has all three
     fig = plot_region_map(xs, ys, xlabel="x2", ylabel="x4", title="C1", categories=cat, poles=ripjax.C1)
     ax = fig.axes[0]
     np.testing.assert_array_equal(np.asarray(ax.collections[0].get_array()).reshape(cat.shape), cat)
@@ -164,7 +161,7 @@ def test_region_map_from_mp_alone_knows_only_held_and_fell(small_grid):
     xs, ys, v = small_grid
     fig = plot_region_map(xs, ys, v.mp.reshape(ys.size, xs.size), "x2", "x4", title="C1")
     cat = np.asarray(fig.axes[0].collections[0].get_array()).reshape(ys.size, xs.size)
-    assert CAUGHT not in cat and np.array_equal(cat == FELL_CATEGORY, ~v.held.reshape(cat.shape))
+    assert Category.CAUGHT not in cat and np.array_equal(cat == Category.FELL, ~v.held.reshape(cat.shape))
     title = fig.axes[0].get_title()
     assert title == f"C1\nheld {100 * v.held.mean():.0f} % of the grid"  # no claim about caught
     with pytest.raises(ValueError, match="shape"):

@@ -143,7 +143,7 @@ def test_report_has_region_maps_and_sweeps_for_both_limits(page):
 
 
 def test_region_categories_of_the_report_match_verdicts():
-    from ripjax.metrics import verdicts
+    from ripjax.metrics import Category, verdicts
     from ripjax.place import C2
 
     m = controller_measures({"C2": C2}, PAPER_PARAMS, limits=(None,), resolution=0.5, n_box=4,
@@ -156,8 +156,8 @@ def test_region_categories_of_the_report_match_verdicts():
     v = verdicts(np.asarray(m["K"]), x0)
     cat = m["by_limit"]["none"]["regions"]
     assert cat.shape == (4, 5)
-    np.testing.assert_array_equal(cat.ravel() == 2, ~v.held)
-    np.testing.assert_array_equal(cat.ravel() == 0, v.caught)
+    np.testing.assert_array_equal(cat.ravel() == Category.FELL, ~v.held)
+    np.testing.assert_array_equal(cat.ravel() == Category.CAUGHT, v.caught)
 
 
 def test_missing_explicit_file_says_how_to_make_one(tmp_path, repro):

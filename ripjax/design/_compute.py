@@ -22,7 +22,7 @@ import numpy as np
 import ripjax
 
 # --- internal imports (the layered layout): the only place the designer names ripjax's internals ---
-from ripjax.metrics import FAIL_ANGLE, axis_reach, settling_time, verdicts
+from ripjax.metrics import FAIL_ANGLE, Category, axis_reach, categories, settling_time, verdicts
 from ripjax.poles import resolve_poles
 from ripjax.search.driver import SearchState, run_gradient
 from ripjax.search.gradient import IdealProblem, SearchSettings, gain_from_theta, make_value_and_grad
@@ -37,6 +37,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FAIL_ANGLE",
+    "Category",
+    "categories",
     "DEFAULT_BOX",
     "DEFAULT_REGION",
     "DesignBox",

@@ -55,7 +55,7 @@ MIN_GRID = 5
 MAX_POLE_MAGNITUDE = 1000.0
 """Poles faster than this are refused: the RK4 step of 1 ms would not resolve the closed loop."""
 
-FELL, HELD, CAUGHT = 0, 1, 2
+FELL, HELD, CAUGHT = cp.Category.FELL, cp.Category.HELD, cp.Category.CAUGHT  # the one coding: ripjax.metrics.Category
 
 
 @dataclass(frozen=True)
@@ -267,7 +267,7 @@ class Engine:
         xs, ys, X = self._batch(plane, n)
         held, caught, mp = self._run(K, X)
         g = n * n
-        classes = np.where(caught[:g], CAUGHT, np.where(held[:g], HELD, FELL)).reshape(n, n)
+        classes = cp.categories(held[:g], caught[:g]).reshape(n, n)
         numbers = self._numbers(held[g:], caught[g:])
         return MapResult(p, K, plane, n, xs, ys, classes.astype(np.int8), mp[:g].reshape(n, n), numbers,
                          time.perf_counter() - t0)

@@ -194,8 +194,10 @@ def plot_mp_panels(angles: ArrayLike, mp: dict, caught: dict, *, title: str = ""
     for every held pendulum start) are still told apart: each panel shades where its set caught
     (green), held only (orange) and fell (grey), names its held and caught intervals, and shows
     ``reference`` (C2) in grey behind it."""
-    from ..metrics import FAIL_ANGLE, held_interval
-    from .regions import _OUTCOME_COLORS, CAUGHT, FELL, HELD_NOT_CAUGHT
+    from ..metrics import FAIL_ANGLE, Category, held_interval
+    from .regions import _OUTCOME_COLORS
+
+    CAUGHT, HELD_NOT_CAUGHT, FELL = Category.CAUGHT, Category.HELD, Category.FELL
 
     v = np.asarray(angles, dtype=float)
     names = list(mp)

@@ -16,10 +16,8 @@ from __future__ import annotations
 
 from .mp_plots import plot_mp_lines, plot_mp_sweep
 from .regions import (
-    CAUGHT,
-    FELL,
-    HELD_NOT_CAUGHT,
     OUTCOME_LABELS,
+    Category,
     outcome_categories,
     plot_region_map,
     plot_region_maps,
@@ -30,9 +28,7 @@ from .style import FAIL_COLOR, controller_color, new_figure, poles_label, save
 
 __all__ = [
     "FAIL_COLOR",
-    "CAUGHT",
-    "HELD_NOT_CAUGHT",
-    "FELL",
+    "Category",
     "OUTCOME_LABELS",
     "controller_color",
     "new_figure",

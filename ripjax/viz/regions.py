@@ -11,6 +11,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ..closed_loop import BLEW_UP, FAIL_ANGLE
+from ..metrics import Category, categories
 from .style import _axis_label, new_figure, poles_label
 
 if TYPE_CHECKING:
@@ -20,10 +21,10 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
     from numpy.typing import ArrayLike
 
-__all__ = ["CAUGHT", "HELD_NOT_CAUGHT", "FELL", "OUTCOME_LABELS", "outcome_categories", "plot_region_map",
+__all__ = ["Category", "OUTCOME_LABELS", "outcome_categories", "plot_region_map",
            "plot_region_maps", "region_legend_handles"]
 
-CAUGHT, HELD_NOT_CAUGHT, FELL = 0, 1, 2
+CAUGHT, HELD_NOT_CAUGHT, FELL = Category.CAUGHT, Category.HELD, Category.FELL  # (module-local names)
 """Region-map categories: caught (held and settled at t_f), held but not caught, fell (or blew up)."""
 
 OUTCOME_LABELS = {
@@ -37,10 +38,10 @@ _HELD_ONLY_LABEL = "held (MP < π); settling not evaluated"
 
 def outcome_categories(v: Any = None, *, held: ArrayLike | None = None, caught: ArrayLike | None = None,
                        mp: ArrayLike | None = None) -> np.ndarray:
-    """The region-map category of every start: :data:`CAUGHT`, :data:`HELD_NOT_CAUGHT` or :data:`FELL`.
+    """The region-map :class:`~ripjax.metrics.Category` of every start (:func:`ripjax.metrics.categories`).
 
     From a :class:`ripjax.metrics.Verdicts` (``v``), from ``held``/``caught`` masks, or from ``mp``
-    alone (then nothing counts as caught: held starts are :data:`HELD_NOT_CAUGHT`).
+    alone (then nothing counts as caught: held starts are ``Category.HELD``).
     """
     if v is not None:
         held, caught = np.asarray(v.held), np.asarray(v.caught)
@@ -50,8 +51,7 @@ def outcome_categories(v: Any = None, *, held: ArrayLike | None = None, caught: 
         caught = np.zeros_like(held)
     if held is None or caught is None:
         raise ValueError("outcome_categories needs a Verdicts, held and caught masks, or mp")
-    held, caught = np.asarray(held, dtype=bool), np.asarray(caught, dtype=bool)
-    return np.where(caught & held, CAUGHT, np.where(held, HELD_NOT_CAUGHT, FELL)).astype(np.int8)
+    return categories(held, caught)
 
 
 
@@ -108,7 +108,7 @@ def plot_region_map(xs: ArrayLike, ys: ArrayLike, mp: ArrayLike | None = None, x
         fig = ax.figure
     from matplotlib.colors import BoundaryNorm, ListedColormap
 
-    cmap = ListedColormap([_OUTCOME_COLORS[k] for k in (CAUGHT, HELD_NOT_CAUGHT, FELL)])
+    cmap = ListedColormap([_OUTCOME_COLORS[k] for k in sorted(Category)])  # colour k for category value k
     ax.pcolormesh(xs, ys, cat, cmap=cmap, norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5], 3), shading="nearest",
                   rasterized=True)
     held = (cat != FELL).astype(float)
