@@ -66,7 +66,7 @@ import numpy as np
 from ._checks import is_traced
 from .errors import InputError, PlacementError
 from .linearize import controllability_matrix
-from .pole_check import _fmt_all, check_conjugate_pairs, check_pole_set
+from .pole_check import C1, C2, _fmt_all, check_conjugate_pairs, check_pole_set
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, DTypeLike
@@ -76,11 +76,6 @@ if TYPE_CHECKING:
 __all__ = ["place", "place_from_coefficients", "placement_error", "characteristic_coefficients", "default_rtol",
            "check_conjugate_pairs", "check_pole_set", "plant_matrices", "PLACE_RTOL", "PLACE_RTOL_FLOAT32", "C1", "C2"]
 
-C1 = np.array([-1.0, -5.0, -1.0 + 3.0j, -1.0 - 3.0j])
-"""Controller C1 of the paper: poles {-1, -5, -1 +/- 3i}."""
-
-C2 = np.array([-5.0, -4.1, -5.0 + 3.0j, -5.0 - 3.0j])
-"""Controller C2 of the paper: poles {-5, -4.1, -5 +/- 3i}."""
 
 PLACE_RTOL = 1e-6
 """Largest accepted :func:`placement_error` of a float64 gain (every concrete call)."""

@@ -1,7 +1,9 @@
 """The one pole-set validation: ``n`` finite poles closed under complex conjugation, near-real poles made
 exactly real and each pair made exact conjugates (:func:`check_pole_set`), every mistake one
 :class:`~ripjax.errors.InputError` line.  Used by :func:`ripjax.place.place` (which re-exports both
-names), :func:`ripjax.parse_poles` and so the CLI's ``--poles``, the designer and the export."""
+names), :func:`ripjax.parse_poles` and so the CLI's ``--poles``, the designer and the export.  The paper's
+two pole sets live here too (re-exported by :mod:`ripjax.place`), so that reading pole text
+(:mod:`ripjax.poles`) needs NumPy only: a command's mistake in ``--poles`` is reported before JAX loads."""
 
 from __future__ import annotations
 
@@ -14,7 +16,14 @@ from .errors import InputError
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-__all__ = ["check_pole_set", "check_conjugate_pairs"]
+__all__ = ["check_pole_set", "check_conjugate_pairs", "C1", "C2"]
+
+
+C1 = np.array([-1.0, -5.0, -1.0 + 3.0j, -1.0 - 3.0j])
+"""Controller C1 of the paper: poles {-1, -5, -1 +/- 3i}."""
+
+C2 = np.array([-5.0, -4.1, -5.0 + 3.0j, -5.0 - 3.0j])
+"""Controller C2 of the paper: poles {-5, -4.1, -5 +/- 3i}."""
 
 
 def _fmt(p) -> str:

@@ -36,8 +36,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from .errors import InputError, quoted
-from .place import C1, C2, check_pole_set
 from .pole_algebra import canonical_order, clip_to_box, merge_reals, split_pair
+from .pole_check import C1, C2, check_pole_set
 
 if TYPE_CHECKING:
     import os

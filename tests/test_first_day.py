@@ -26,17 +26,31 @@ from ripjax.cli.app import main
 for argv in (["--help"], ["measure", "--help"], ["optimize", "--help"], ["measure", "--n-validation", "x"],
              ["sweep", "--bogus"], ["sweep", "--range", "1", "-1", "--out", "s"],
              ["simulate", "--x0", "1,2", "--out", "s"],
-             ["optimize", "--method", "cmaes", "--steps", "5", "--out", "r.json"]):
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+             ["optimize", "--method", "cmaes", "--steps", "5", "--out", "r.json"],
+             # pole text and the plant file are checked before JAX too (issue 23)
+             ["simulate", "--poles", "bogus", "--out", "s"], ["sweep", "--poles", "1,2,3", "--out", "s"],
+             ["measure", "--poles=-1,-2,-3,-4+1j", "--out", "s"], ["optimize", "--init", "C7", "--out", "r.json"],
+             ["simulate", "--params", "no_such_plant.toml", "--out", "s"],
+             ["measure", "--params", "nosuch", "--out", "s"],
+             ["export", "--poles", "C9", "--format", "c", "--out", "e"]):
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
         try:
-            main(argv)
-        except SystemExit:
-            pass
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code
+    print(code, err.getvalue().strip().splitlines()[-1:] if "--help" not in argv else "")
 print(sorted(m for m in ("jax", "scipy", "matplotlib", "ripjax.closed_loop") if m in sys.modules))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]", out.stdout
+    *runs, modules = out.stdout.strip().splitlines()
+    assert modules == "[]", out.stdout
+    for line, what in zip(runs[-7:], ("unknown pole set 'bogus'", "expected 4 poles, got 3", "conjugate pairs",
+                                      "--init must be C1, C2", "parameter file no_such_plant.toml not found",
+                                      "unknown preset or parameter file 'nosuch'", "unknown pole set 'C9'"),
+                          strict=True):
+        assert line.startswith("2 ") and what in line, (line, what)  # exit 2, one line naming the mistake
 
 
 def test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_caught(here, capsys):

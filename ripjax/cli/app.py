@@ -23,7 +23,7 @@ import threading
 
 from ..errors import InputError
 from . import animate, excite, export, identify, measure, optimize, report, reproduce, simulate, sweep
-from .options import CLIError, CLIInterrupt, Parser, first_line, normalise_argv
+from .options import CLIError, CLIInterrupt, Parser, check_before_jax, first_line, normalise_argv
 from .output import describe_os_error
 
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
@@ -256,6 +256,7 @@ def _run(args) -> int:
     try:
         if args.configure:
             configure_on_first_import(args)
+        check_before_jax(args)
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"{prog}: error: {first_line(exc)}", file=sys.stderr)
