@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from .fit import Problem, residuals
+from .shooting import Problem, residuals
 
 __all__ = ["fit_cmaes"]
 
