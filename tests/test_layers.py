@@ -83,11 +83,13 @@ def _modules():
 def test_the_parser_sees_relative_absolute_and_function_level_imports():
     # the parser itself, on modules whose imports are known
     poles = [m for _, m in imports_of(PACKAGE / "poles.py")]
-    assert "ripjax.place" in poles and "ripjax.errors" in poles
+    assert "ripjax.pole_check" in poles and "ripjax.errors" in poles
+    assert "ripjax.place" not in poles  # pole text needs no JAX (issue 23)
     assert "ripjax.interop" in poles  # imported inside resolve_poles
     assert "ripjax.sharding" in [m for _, m in imports_of(PACKAGE / "metrics.py")]  # `from . import sharding`
     assert layer_of("ripjax.viz.plots") == "viz" and layer_of("ripjax.metrics") == "core"
     assert layer_of("ripjax") == "core" and layer_of("ripjax.cli") == "cli"
+    assert layer_of("ripjax.rig.loop") == "core" and layer_of("ripjax.rig") == "core"  # a package of core
 
 
 def violations() -> list[str]:
