@@ -87,8 +87,7 @@ def test_gradients_match_central_differences(gains):
     K = gains["C2"]
     x0 = jnp.array([0.3, 0.05, 0.0, 0.5])  # the maximum of |x2| lies inside (0, t_f)
     f = lambda k, x: ripjax.max_pendulum_angle(k, x, t_final=2.0)  # noqa: E731
-    gK = np.asarray(jax.grad(f, argnums=0)(K, x0))
-    gx = np.asarray(jax.grad(f, argnums=1)(K, x0))
+    gK, gx = (np.asarray(g) for g in jax.grad(f, argnums=(0, 1))(K, x0))  # one reverse pass (one compile)
     gK_fwd = np.asarray(jax.jacfwd(f, argnums=0)(K, x0))
     np.testing.assert_allclose(gK, gK_fwd, rtol=1e-10)
     h = 1e-6
