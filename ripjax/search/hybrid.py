@@ -110,16 +110,8 @@ def run_hybrid(settings: SearchSettings, config: HybridConfig = DEFAULT_HYBRID, 
     (the best so far); ``t_start``: the ``perf_counter`` the wall-clock counts from (default: now).
     Returns the result dict (``run_search``'s keys, ``"method": "hybrid"``, the two phases' figures and
     ``gradient_share``)."""
-    if isinstance(evaluations, bool) or not isinstance(evaluations, int | np.integer) or evaluations < 1:
-        raise InputError(f"evaluations must be a whole number >= 1, got {evaluations!r}")
-    if not isinstance(config, HybridConfig):
-        raise InputError(f"config must be a HybridConfig, got {type(config).__name__}")
+    steps = _gradient_budget(settings, config, evaluations)
     s, pop = settings, config.population
-    steps = gradient_steps_within(config, s.n_train, evaluations)
-    if steps < 1:
-        raise InputError(f"evaluations ({evaluations}) are too few for the hybrid search: one gradient step and its "
-                         f"scoring cost {gradient_phase_cost(config, s.n_train, 1):.1f} evaluation equivalents of "
-                         f"{s.n_train} training states, and may take at most {config.max_share:g} of the budget")
     t_start = time.perf_counter() if t_start is None else t_start
     problem = IdealProblem(s, validate=False)
     theta0 = initial_theta(s.init, s.seed, s.box, score=problem.train_score)
@@ -127,6 +119,40 @@ def run_hybrid(settings: SearchSettings, config: HybridConfig = DEFAULT_HYBRID, 
         print(f"optimize: hybrid, {steps} gradient steps ({pop.members} x "
               f"{min(pop.batch, s.n_train)} states a step) then CMA-ES, {evaluations} evaluation equivalents of "
               f"{s.n_train} training states, from {s.init} (compiles first)", file=sys.stderr, flush=True)
+    history: list = []
+    run = _gradient_phase(problem, config, theta0, steps, t_start, history, record, progress)
+    spent = gradient_phase_cost(config, s.n_train, steps)
+    state, stopped_by = _cmaes_phase(problem, config, run, spent, evaluations, budget_s, record, progress)
+    history.extend(state.history)
+    theta_best = np.asarray(state.theta, float)
+    K = problem.gain(theta_best)
+    result = _result(s, config, run, state, stopped_by, theta_best, K, evaluations=evaluations, spent=spent,
+                     budget_s=budget_s, history=history)
+    if final_measures:
+        result["measures"] = problem.announced_measures(K, progress)
+    return result
+
+
+def _gradient_budget(settings: SearchSettings, config: HybridConfig, evaluations) -> int:
+    """The checks of :func:`run_hybrid`'s arguments and the gradient phase's steps (at least one, or refused)."""
+    if isinstance(evaluations, bool) or not isinstance(evaluations, int | np.integer) or evaluations < 1:
+        raise InputError(f"evaluations must be a whole number >= 1, got {evaluations!r}")
+    if not isinstance(config, HybridConfig):
+        raise InputError(f"config must be a HybridConfig, got {type(config).__name__}")
+    s = settings
+    steps = gradient_steps_within(config, s.n_train, evaluations)
+    if steps < 1:
+        raise InputError(f"evaluations ({evaluations}) are too few for the hybrid search: one gradient step and its "
+                         f"scoring cost {gradient_phase_cost(config, s.n_train, 1):.1f} evaluation equivalents of "
+                         f"{s.n_train} training states, and may take at most {config.max_share:g} of the budget")
+    return steps
+
+
+def _gradient_phase(problem: IdealProblem, config: HybridConfig, theta0, steps: int, t_start: float,
+                    history: list, record, progress: bool) -> dict:
+    """Phase 1: the population's ``steps`` gradient steps from ``theta0`` (:func:`run_members`); every scoring
+    is appended to ``history`` (and passed to ``record``)."""
+    s, pop = problem.settings, config.population
 
     def grad_record(entry):
         e = {"phase": "gradient", "step": entry["step"], "wall_s": entry["wall_s"],
@@ -139,12 +165,15 @@ def run_hybrid(settings: SearchSettings, config: HybridConfig = DEFAULT_HYBRID, 
             print(f"  gradient step {entry['step']}/{steps} ({entry['wall_s']:.0f} s): best train "
                   f"{s.objective} {entry['best_train_hard']:.4f}", file=sys.stderr, flush=True)
 
-    history: list = []
-    run = run_members(problem, member_starts(theta0, pop), pop, steps, record=grad_record,
-                      t_start=t_start)
-    g = run["best"]
-    start_score = run["history"][0]["scores"][0]
-    spent = gradient_phase_cost(config, s.n_train, steps)
+    return run_members(problem, member_starts(theta0, pop), pop, steps, record=grad_record,
+                       t_start=t_start)
+
+
+def _cmaes_phase(problem: IdealProblem, config: HybridConfig, run: dict, spent: float, evaluations: int,
+                 budget_s, record, progress: bool):
+    """Phase 2: CMA-ES from the gradient phase's best within the ``evaluations - spent`` left;
+    ``(ZerothState, stopped_by)``."""
+    s, g = problem.settings, run["best"]
 
     def cma_record(st: ZerothState):
         e = {"phase": "cmaes", "generation": st.generation, "wall_s": st.wall_s, "evals": spent + st.evals - 1,
@@ -160,14 +189,17 @@ def run_hybrid(settings: SearchSettings, config: HybridConfig = DEFAULT_HYBRID, 
     state = ZerothState.start(np.asarray(g["theta"]), (g["train_hard"], {}), run["wall_s"])
     sampler = CMASampler(np.asarray(g["theta"]), config.sigma, config.popsize, s.seed + 1)
     left = int(math.floor(evaluations - spent))
-    state, stopped_by = run_zeroth_order(problem, sampler, state, evaluations=left + 1, budget_s=budget_s,
-                                         record=cma_record)
-    history.extend(state.history)
-    theta_best = np.asarray(state.theta, float)
-    K = problem.gain(theta_best)
+    return run_zeroth_order(problem, sampler, state, evaluations=left + 1, budget_s=budget_s, record=cma_record)
+
+
+def _result(s: SearchSettings, config: HybridConfig, run: dict, state: ZerothState, stopped_by, theta_best, K, *,
+            evaluations: int, spent: float, budget_s, history: list) -> dict:
+    """The result dict of :func:`run_hybrid` (without the final measures)."""
+    g = run["best"]
+    start_score = run["history"][0]["scores"][0]
     final = state.score
     share = (g["train_hard"] - start_score) / (final - start_score) if final > start_score else None
-    result = {
+    return {
         "method": "hybrid (population gradient, then CMA-ES)", "settings": s.to_dict(), "hybrid": config.to_dict(),
         "evaluations": evaluations, "evals": spent + state.evals - 1, "gradient_evals": spent,
         "gradient_steps": run["steps"], "stopped_by": stopped_by, "budget_s": budget_s,
@@ -179,6 +211,3 @@ def run_hybrid(settings: SearchSettings, config: HybridConfig = DEFAULT_HYBRID, 
         "K": np.asarray(K, dtype=float).tolist(), "u_max": s.u_max, "objective": s.objective, "train_hard": final,
         "history": history,
     }
-    if final_measures:
-        result["measures"] = problem.announced_measures(K, progress)
-    return result
