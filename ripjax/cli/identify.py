@@ -58,8 +58,6 @@ def parse_fit_keys(text):
 def run(args) -> int:
     import json
 
-    import numpy as np
-
     from ..identify import read_log
     from ..identify.coords import coordinates
     from ..identify.fit import FitSettings, fit, make_problem
@@ -84,11 +82,36 @@ def run(args) -> int:
         result = fit(logs, template, keys, settings, problem=problem,
                      progress=lambda i, c, lam: note(args, f"  iteration {i}: cost {c:.6g} rad^2, damping {lam:.2g}"))
     table = tolerance_table(result)
+    fit_record = _fit_record(result, logs, settings, template, args.counts_per_rev)
+    run_settings = {"logs": [str(p) for p in args.logs], "fit": list(result.names), "segment_s": args.segment,
+                    "max_iter": args.max_iter, "counts_per_rev": args.counts_per_rev}
+    files = ["fit.json", "fit.png", "tolerance.toml"]
+    with OutputFolder(args.out, args.force) as out:
+        out.path("fit.json").write_text(json.dumps(_finite(fit_record), indent=2) + "\n")
+        header = (f"plant tolerances (3 standard errors of the fit, ripjax.identify.tolerance) of {args.out}\n"
+                  "use: ripjax optimize --rig PROFILE --params <this folder>/params.toml --tolerance <this file>")
+        out.path("tolerance.toml").write_text(tolerance_toml(table, header=header))
+        fig = plot_fit(logs, result.simulated, title=f"identify: {len(logs)} log(s), residual σ = "
+                                                      f"{1e3 * result.sigma:.3g} mrad")
+        save_figure(fig, out.path("fit.png"), args, run_settings)
+        record(out, args, result.params, run_settings, files=files,
+               results={"residual_sigma_rad": result.sigma, "iterations": result.iterations,
+                        "wall_s": result.wall_s})
+    if not args.quiet:
+        _print_summary(result, args.out, len(files) + 2)
+    return 0
+
+
+def _fit_record(result, logs, settings, template, counts_per_rev) -> dict:
+    """fit.json: the estimates and their standard errors (``b`` derived from ``m g L``), the correlations,
+    the fitted plant, the residuals per log, the iterations and the settings."""
+    import numpy as np
+
     b_se = None
     if "mgL" in result.names:
         i = result.names.index("mgL")
         b_se = 2 * result.combinations["b"] * float(result.se[i]) / float(result.estimate[i])
-    fit_record = {
+    return {
         "estimates": result.table(),
         "derived": {"b": {"estimate": result.combinations["b"], "se": b_se,
                           "how": "b = 4/3 m L^2 = 4 (m g L)^2 / (3 m g^2): the uniform rod ties it to m g L and m"}}
@@ -112,30 +135,18 @@ def run(args) -> int:
         "settings": settings._asdict(),
         "method": "Levenberg-Marquardt on jax.jacfwd residuals, multiple shooting (ripjax.identify.fit)",
         "template": template.to_dict(),
-        "counts_per_rev": args.counts_per_rev,
+        "counts_per_rev": counts_per_rev,
     }
-    run_settings = {"logs": [str(p) for p in args.logs], "fit": list(result.names), "segment_s": args.segment,
-                    "max_iter": args.max_iter, "counts_per_rev": args.counts_per_rev}
-    files = ["fit.json", "fit.png", "tolerance.toml"]
-    with OutputFolder(args.out, args.force) as out:
-        out.path("fit.json").write_text(json.dumps(_finite(fit_record), indent=2) + "\n")
-        header = (f"plant tolerances (3 standard errors of the fit, ripjax.identify.tolerance) of {args.out}\n"
-                  "use: ripjax optimize --rig PROFILE --params <this folder>/params.toml --tolerance <this file>")
-        out.path("tolerance.toml").write_text(tolerance_toml(table, header=header))
-        fig = plot_fit(logs, result.simulated, title=f"identify: {len(logs)} log(s), residual σ = "
-                                                      f"{1e3 * result.sigma:.3g} mrad")
-        save_figure(fig, out.path("fit.png"), args, run_settings)
-        record(out, args, result.params, run_settings, files=files,
-               results={"residual_sigma_rad": result.sigma, "iterations": result.iterations,
-                        "wall_s": result.wall_s})
-    if not args.quiet:
-        for n, v, s in zip(result.names, result.estimate, result.se, strict=True):
-            rel = f" ({100 * s / abs(v):.2g} %)" if v else ""
-            print(f"{n:>10} = {v:.6g} ± {s:.2g}{rel}")
-        print(f"residual σ = {1e3 * result.sigma:.3g} mrad after {result.iterations} iterations "
-              f"({result.wall_s:.1f} s); fixed at the template: {', '.join(result.fixed)}")
-        print(f"wrote {len(files) + 2} files to {args.out}")
-    return 0
+
+
+def _print_summary(result, out, n_files: int) -> None:
+    """The estimates with their standard errors, the residual and what was written (stdout)."""
+    for n, v, s in zip(result.names, result.estimate, result.se, strict=True):
+        rel = f" ({100 * s / abs(v):.2g} %)" if v else ""
+        print(f"{n:>10} = {v:.6g} ± {s:.2g}{rel}")
+    print(f"residual σ = {1e3 * result.sigma:.3g} mrad after {result.iterations} iterations "
+          f"({result.wall_s:.1f} s); fixed at the template: {', '.join(result.fixed)}")
+    print(f"wrote {n_files} files to {out}")
 
 
 def _finite(obj):
