@@ -132,12 +132,12 @@ def test_cli_refuses_foreign_checkpoint(tmp_path):
 def test_cli_ctrl_c_then_resume_loses_nothing(tmp_path):
     """Interrupt a real `ripjax optimize` run with SIGINT right after its third checkpoint (the test hook
     of ``ripjax._testhook`` pauses it there), then finish it with --resume: every step exactly once (the
-    library's resume is compared bit for bit with an uninterrupted run above)."""
+    library's resume is compared bit for bit with an uninterrupted run above); the resume runs in this process."""
     import signal
 
     out = tmp_path / "run.json"
     args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "6", "--n-train", "16", "--n-validation", "64",
-            "--eval-every", "2", "--t-final", "0.5", "--quiet", "--float32"]
+            "--eval-every", "2", "--t-final", "0.5", "--quiet"]
     # a suite started in the background (`cmd &` in a script) runs with SIGINT ignored and its children
     # inherit that (ripjax, like Python, then leaves Ctrl-C ignored, as a background job should): give the
     # child the default disposition, as a terminal does.
@@ -150,7 +150,8 @@ def test_cli_ctrl_c_then_resume_loses_nothing(tmp_path):
     assert proc.returncode == 130, err
     ckpt = checkpoint_path(out)
     assert read_checkpoint(ckpt)["step"] == 3 and not out.exists()
-    done = subprocess.run(args + ["--out", str(out), "--resume"], capture_output=True, text=True, timeout=600)
+    # the resume in this process: the interrupted process is the subject, the resume reads what it left
+    done = run_captured(args[3:] + ["--out", str(out), "--resume"])
     assert done.returncode == 0, done.stderr
     result = json.loads(out.read_text())
     assert result["steps"] == 6 and result["complete"]
