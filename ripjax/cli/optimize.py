@@ -13,6 +13,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from .errors import CLIError, CLIInterrupt, as_input_error
 from .feedback import enabled
 from .optimize_options import (
     DEFAULT_STEPS,
@@ -29,18 +30,7 @@ from .optimize_options import (
     warn_not_improved,
 )
 from .optimize_rig import run_rig
-from .options import (
-    CLIError,
-    CLIInterrupt,
-    as_input_error,
-    check_runs,
-    check_steps,
-    given,
-    json_safe,
-    load_params,
-    parse_u_max,
-    refuse_without_rig,
-)
+from .options import check_runs, check_steps, given, json_safe, load_params, parse_u_max, refuse_without_rig
 from .output import FileLock, WriteError, make_parents, remove_empty
 
 __all__ = ["NAME", "HELP", "EPILOG", "add_arguments", "run", "parse_init", "parse_u_max", "format_result_poles",

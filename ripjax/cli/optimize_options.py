@@ -12,8 +12,8 @@ import math
 import sys
 from pathlib import Path
 
+from .errors import CLIError, as_input_error, first_line
 from .options import (
-    CLIError,
     Given,
     OptionValueError,
     add_common,
@@ -21,8 +21,6 @@ from .options import (
     add_plants,
     add_rig,
     add_u_max,
-    as_input_error,
-    first_line,
     given,
     integer,
     learning_rate,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from .errors import CLIError, CLIInterrupt, as_input_error
 from .feedback import enabled, stage
 from .optimize_options import (
     POPSIZE,
@@ -20,19 +21,7 @@ from .optimize_options import (
     resolve_budget,
     warn_not_improved,
 )
-from .options import (
-    CLIError,
-    CLIInterrupt,
-    as_input_error,
-    check_runs,
-    check_steps,
-    given,
-    json_safe,
-    load_params,
-    load_rig_option,
-    rig_record,
-    rig_u_max,
-)
+from .options import check_runs, check_steps, given, json_safe, load_params, load_rig_option, rig_record, rig_u_max
 from .output import FileLock, WriteError, make_parents, remove_empty
 
 __all__ = ["run_rig", "NOT_WITH_RIG", "VALIDATION_PLANT_SEED"]
