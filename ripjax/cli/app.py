@@ -23,7 +23,8 @@ import threading
 
 from ..errors import InputError
 from . import animate, excite, export, identify, measure, optimize, report, reproduce, simulate, sweep
-from .options import CLIError, CLIInterrupt, Parser, check_before_jax, first_line, normalise_argv
+from .early_checks import check_before_jax
+from .options import CLIError, CLIInterrupt, Parser, first_line, normalise_argv
 from .output import describe_os_error
 
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]

@@ -27,7 +27,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CLIError",
-    "check_before_jax",
     "check_runs",
     "CLIInterrupt",
     "Parser",
@@ -422,31 +421,3 @@ def load_params(args: argparse.Namespace) -> Params:
         return PAPER_PARAMS
     with as_input_error():
         return load_params(args.params)
-
-
-def check_before_jax(args: argparse.Namespace) -> None:
-    """The checks of ``--params`` and ``--poles`` that need no JAX, before a command starts its work (issue 23):
-    an unknown preset, a missing parameter file or a pole string that does not parse is one line in a
-    fraction of a second instead of after JAX's import.  The same functions give the same messages later
-    (:func:`load_params`, :func:`ripjax.cli.controllers.pole_sets`); an ``lqr:`` spec needs the plant and
-    is checked there."""
-    params = getattr(args, "params", None)
-    if isinstance(params, str):
-        from ..errors import InputError
-        from ..presets import resolve_params_path
-
-        with as_input_error():
-            path = resolve_params_path(params)
-        if not path.exists():
-            raise InputError(f"parameter file {path} not found")
-        if not path.is_file():
-            raise InputError(f"parameter file {path} is not a file")
-    poles = getattr(args, "poles", None)
-    texts = [poles] if isinstance(poles, str) else list(poles or []) if isinstance(poles, list) else []
-    for text in texts:
-        if not isinstance(text, str) or text.strip().lower().startswith("lqr:"):
-            continue
-        from ..poles import resolve_poles
-
-        with as_input_error():
-            resolve_poles(text, optimized_path=getattr(args, "optimized", None))

@@ -31,6 +31,11 @@ def _d(v: float) -> str:
 
 def c_files(spec: ControllerSpec, name: str) -> dict:
     """``{"NAME.h": text, "NAME.c": text}``: the controller ``spec`` as C, its functions prefixed ``NAME_``."""
+    return {f"{name}.h": _header(spec, name), f"{name}.c": _source(spec, name)}
+
+
+def _header(spec: ControllerSpec, name: str) -> str:
+    """``NAME.h``: the constants, the state struct and the three functions' declarations."""
     up = name.upper()
     clip = spec.u_max is not None
     umax_macro = (f"#define {up}_U_MAX {_d(spec.u_max)} /* the voltage limit [V] the output is clipped to */\n"
@@ -61,6 +66,13 @@ double {name}_step_counts({name}_state *s, int64_t counts1, int64_t counts2);
 
 #endif /* {up}_H */
 """
+    return header
+
+
+def _source(spec: ControllerSpec, name: str) -> str:
+    """``NAME.c``: the gain, the filter, the clip and the step functions (no allocation, no libm)."""
+    up = name.upper()
+    clip = spec.u_max is not None
     r = spec.x_ref
     z1, z2 = (int(v) for v in spec.counts_at_zero)
     law = ("-(K[0] * (theta1 - X_REF[0]) + K[1] * (theta2 - X_REF[1]) + K[2] * (v1 - X_REF[2]) "
@@ -110,4 +122,4 @@ double {name}_step_counts({name}_state *s, int64_t counts1, int64_t counts2)
     return {name}_step(s, Q * (double)(counts1 - Z[0]), Q * (double)(counts2 - Z[1]));
 }}
 """
-    return {f"{name}.h": header, f"{name}.c": source}
+    return source
