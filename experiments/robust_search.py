@@ -1,9 +1,13 @@
 """Robust pole search on the rig (issue #12): the gradient search (straight-through quantiser) against
-CMA-ES at the same wall-clock, both from C2, on a plant-robust objective over training plants; then C2,
+CMA-ES, both from C2, on a plant-robust objective over training plants; then C2,
 the caught optima of the ideal loop and both results on held-out plants and held-out states.
 
-    python experiments/robust_search.py [--budget 300 | --steps N --evaluations M] [--plants 48] [--states 128]
+    python experiments/robust_search.py [--steps 231 --evaluations 585 | --budget S] [--plants 48] [--states 128]
         [--grad-states 32]
+
+The shipped results (results/rig/) come from the default budgets, 231 Adam steps and 585 CMA-ES
+evaluations (the counts the earlier 300 s runs reached on the 2-core machine): deterministic, so the same
+on any machine (issue 23); ``--budget S`` alone gives each method S seconds instead.
     python experiments/robust_search.py --measures-only      # the reference designs alone
     python experiments/robust_search.py --report-only        # table, figure, entries from robust_search.json
 
@@ -92,12 +96,9 @@ def _table(rows: dict) -> str:
 
 def _worst_plant_response(K, m, x0):
     """x1(t) from ``x0`` on the design's worst held-out plant."""
-    import dataclasses
-
     plants = sample_plants(HELD_OUT["M"], DEFAULT_RIG.tolerance, HELD_OUT["seed"])
     i = int(np.argmin(m["caught_per_plant"]))
-    names = [f.name for f in dataclasses.fields(ripjax.Params)]
-    p = ripjax.Params(**{k: float(np.asarray(getattr(plants, k))[i]) for k in names})
+    p = ripjax.Params(**{k: float(np.asarray(getattr(plants, k))[i]) for k in plants.keys()}, model=plants.model)
     t, x = rig_simulate(K, np.asarray(x0)[None], params=p, t_final=5.0)
     return np.asarray(t), np.asarray(x)[0, :, 0], i
 
@@ -113,11 +114,11 @@ def _budget_text(training: dict, key: str) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--budget", type=float, default=None,
-                    help="wall-clock seconds per method: alone, the budget (as the shipped results were made: 300); "
-                         "with --steps/--evaluations, a cap on top")
-    ap.add_argument("--steps", type=int, default=None, help="the gradient's budget in Adam steps (deterministic)")
+                    help="wall-clock seconds per method: alone, the budget; with --steps/--evaluations, a cap on top")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="the gradient's budget in Adam steps (deterministic; default 231, as shipped)")
     ap.add_argument("--evaluations", type=int, default=None,
-                    help="CMA-ES's budget in scored candidates (deterministic)")
+                    help="CMA-ES's budget in scored candidates (deterministic; default 585, as shipped)")
     ap.add_argument("--plants", type=int, default=48, help="training plants (seed 100; default 48)")
     ap.add_argument("--states", type=int, default=128, help="training states (Sobol seed 1; default 128)")
     ap.add_argument("--grad-states", type=int, default=32, help="of those, the gradient's (default 32)")
@@ -128,7 +129,7 @@ def main(argv=None):
                     help="remake the sensitivity, table, figure and results entries from robust_search.json")
     a = ap.parse_args(argv)
     if a.budget is None and a.steps is None and a.evaluations is None:
-        a.budget = 300.0  # the shipped results' budget; give --steps and --evaluations for machine-independent runs
+        a.steps, a.evaluations = 231, 585  # the shipped results' budgets (deterministic)
     if (a.steps is None) != (a.evaluations is None) and a.budget is None:
         ap.error("give both --steps and --evaluations (or --budget)")
     out = Path(a.out)
