@@ -52,6 +52,7 @@ __all__ = [
     "SettleTolerance",
     "DEFAULT_SETTLE",
     "Verdicts",
+    "assemble_verdicts",
     "Category",
     "categories",
     "max_pendulum_angle",
@@ -271,13 +272,23 @@ def verdicts(K, x0, *, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3, u_ma
     loop, x0, n = _prepare(K, x0, params, t_final, dt, u_max, x_ref)
     out = _map(lambda xs: _outcome_batch(loop, xs, n_steps=n), x0.reshape(-1, 4))
     lead = x0.shape[:-1]
-    mp, verdict, ev, peak_u, arm, last_out, xf = (np.asarray(a) for a in out)
+    return assemble_verdicts([np.asarray(a) for a in out], x_ref=loop.x_ref, settle=settle, arm_limit=arm_limit,
+                             dt=dt, n_steps=n, shape=lambda a: a.reshape(lead + a.shape[1:]))
+
+
+def assemble_verdicts(outcome, *, x_ref, settle: SettleTolerance, arm_limit, dt, n_steps: int,
+                      shape=lambda a: a) -> Verdicts:
+    """The one verdict assembly (issue 19): a batch's :class:`~ripjax.closed_loop.Outcome` fields as NumPy
+    arrays, in their order, to :class:`Verdicts`: held (the run's verdict), settled (within ``settle`` of
+    ``x_ref`` at t_f, and held), caught (settled, and within ``arm_limit`` if given), the event and the
+    2 % settling times in s; every field passed through ``shape``.  :func:`verdicts` and the rig's
+    :func:`ripjax.rig.rig_verdicts` both end here."""
+    mp, verdict, ev, peak_u, arm, last_out, xf = outcome
     held = verdict == HELD
-    settled = settled_mask(xf, x_ref=np.asarray(loop.x_ref), tol=settle) & held
+    settled = settled_mask(xf, x_ref=np.asarray(x_ref), tol=settle) & held
     caught = settled if arm_limit is None else settled & (arm <= arm_limit)
     ev_t = np.where(ev >= 0, ev * float(dt), np.nan)
-    settle_t = np.where(held & (last_out < n), (last_out + 1) * float(dt), np.nan)
-    shape = lambda a: a.reshape(lead + a.shape[1:])  # noqa: E731
+    settle_t = np.where(held & (last_out < n_steps), (last_out + 1) * float(dt), np.nan)
     return Verdicts(*(shape(a) for a in (mp, verdict, ev_t, held, settled, caught, peak_u, arm, settle_t, xf)))
 
 

@@ -14,9 +14,9 @@ import numpy as np
 
 from .. import _checks
 from .. import sharding as _sharding
-from ..closed_loop import FREEZE_ANGLE, HELD, HeldInput, OutcomeReduction, make_loop, scan_step
+from ..closed_loop import FREEZE_ANGLE, HeldInput, OutcomeReduction, make_loop, scan_step
 from ..errors import InputError
-from ..metrics import DEFAULT_SETTLE, SettleTolerance, Verdicts, settled_mask
+from ..metrics import DEFAULT_SETTLE, SettleTolerance, Verdicts, assemble_verdicts
 from ..model import model_constants
 from ..params import PAPER_PARAMS, Params
 from .profile import DEFAULT_RIG, RigProfile
@@ -162,14 +162,10 @@ def rig_verdicts(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER
     if batched:  # (n, M, ...) -> (M, n, ...)
         mp, verdict, ev, peak_u, arm, last_out, xf = (np.swapaxes(a, 0, 1) for a in
                                                        (mp, verdict, ev, peak_u, arm, last_out, xf))
-    held = verdict == HELD
-    settled = settled_mask(xf, x_ref=np.asarray(loop.x_ref), tol=settle) & held
-    caught = settled if arm_limit is None else settled & (arm <= arm_limit)
-    ev_t = np.where(ev >= 0, ev * float(dt), np.nan)
-    settle_t = np.where(held & (last_out < n), (last_out + 1) * float(dt), np.nan)
     lead = ((mp.shape[0],) if batched else ()) + x0.shape[:-1]
-    shape = lambda a: a.reshape(lead + a.shape[(2 if batched else 1):])  # noqa: E731
-    return Verdicts(*(shape(a) for a in (mp, verdict, ev_t, held, settled, caught, peak_u, arm, settle_t, xf)))
+    return assemble_verdicts((mp, verdict, ev, peak_u, arm, last_out, xf), x_ref=loop.x_ref, settle=settle,
+                             arm_limit=arm_limit, dt=dt, n_steps=n,
+                             shape=lambda a: a.reshape(lead + a.shape[(2 if batched else 1):]))
 
 
 @jax.jit(static_argnames=("n_samples", "n_sub", "delay"))
