@@ -76,7 +76,7 @@ import jax
 import numpy as np
 
 from .errors import InputError
-from .presets import PRESETS_DIR, preset_names, resolve_params_path
+from .presets import PRESETS_DIR, params_file, preset_names
 
 if TYPE_CHECKING:
     import os
@@ -412,11 +412,7 @@ def load_params(path: str | os.PathLike[str]) -> Params:
         >>> load_params(PAPER_PARAMS_FILE) == PAPER_PARAMS
         True
     """
-    p = resolve_params_path(path)
-    if not p.exists():
-        raise InputError(f"parameter file {p} not found")
-    if not p.is_file():
-        raise InputError(f"parameter file {p} is not a file")
+    p = params_file(path)
     try:
         with open(p, "rb") as fh:  # bounded: a parameter file is a few lines
             raw = fh.read(MAX_PARAMS_FILE_BYTES + 1)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["PRESETS_DIR", "preset_names", "resolve_params_path"]
+__all__ = ["PRESETS_DIR", "preset_names", "resolve_params_path", "params_file"]
 
 PRESETS_DIR = Path(str(resources.files("ripjax") / "data" / "presets"))
 """Where the shipped plant presets live (``<name>.toml``, each value with its source)."""
@@ -33,3 +33,14 @@ def resolve_params_path(path) -> Path:
         return PRESETS_DIR / f"{p.name}.toml"
     raise InputError(f"unknown preset or parameter file {str(path)!r}; known presets: {', '.join(names)} "
                      f"(or the path of a TOML file)")
+
+
+def params_file(path) -> Path:
+    """The parameter file ``path`` names (:func:`resolve_params_path`), checked to exist and be a file; the
+    first checks of :func:`ripjax.load_params`, also run by the CLI before JAX loads.  One-line InputError."""
+    p = resolve_params_path(path)
+    if not p.exists():
+        raise InputError(f"parameter file {p} not found")
+    if not p.is_file():
+        raise InputError(f"parameter file {p} is not a file")
+    return p

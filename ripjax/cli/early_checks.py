@@ -17,19 +17,14 @@ def check_before_jax(args: argparse.Namespace) -> None:
     """The checks of ``--params`` and ``--poles`` that need no JAX, before a command starts its work (issue 23):
     an unknown preset, a missing parameter file or a pole string that does not parse is one line in a
     fraction of a second instead of after JAX's import.  The same functions give the same messages later
-    (``ripjax.cli.options.load_params``, ``ripjax.cli.controllers.pole_sets``); an ``lqr:`` spec needs the plant and
+    (:func:`ripjax.presets.params_file`, ``ripjax.cli.controllers.pole_sets``); an ``lqr:`` spec needs the plant and
     is checked there."""
     params = getattr(args, "params", None)
     if isinstance(params, str):
-        from ..errors import InputError
-        from ..presets import resolve_params_path
+        from ..presets import params_file
 
         with as_input_error():
-            path = resolve_params_path(params)
-        if not path.exists():
-            raise InputError(f"parameter file {path} not found")
-        if not path.is_file():
-            raise InputError(f"parameter file {path} is not a file")
+            params_file(params)
     poles = getattr(args, "poles", None)
     texts = [poles] if isinstance(poles, str) else list(poles or []) if isinstance(poles, list) else []
     for text in texts:
