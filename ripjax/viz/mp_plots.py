@@ -197,8 +197,6 @@ def plot_mp_panels(angles: ArrayLike, mp: dict, caught: dict, *, title: str = ""
     from ..metrics import FAIL_ANGLE, Category, held_interval
     from .regions import _OUTCOME_COLORS
 
-    CAUGHT, HELD_NOT_CAUGHT, FELL = Category.CAUGHT, Category.HELD, Category.FELL
-
     v = np.asarray(angles, dtype=float)
     names = list(mp)
     n = len(names)
@@ -211,7 +209,7 @@ def plot_mp_panels(angles: ArrayLike, mp: dict, caught: dict, *, title: str = ""
         m = np.asarray(mp[name], dtype=float)
         held = m < FAIL_ANGLE
         ok = np.asarray(caught[name], dtype=bool) & held
-        for mask, key in ((ok, CAUGHT), (held & ~ok, HELD_NOT_CAUGHT), (~held, FELL)):
+        for mask, key in ((ok, Category.CAUGHT), (held & ~ok, Category.HELD), (~held, Category.FELL)):
             for a, b in _runs(mask):
                 ax.axvspan(v[a] - half, v[b - 1] + half, color=_OUTCOME_COLORS[key], alpha=0.45, lw=0)
         if reference in mp and name != reference:
@@ -240,7 +238,7 @@ def plot_mp_panels(angles: ArrayLike, mp: dict, caught: dict, *, title: str = ""
                Line2D([], [], color="0.55", lw=1.0, ls="--", label=f"{reference}, for comparison"),
                Line2D([], [], color="0.3", lw=0.8, ls=":", label="MP = π (fell)"),
                *(Patch(color=_OUTCOME_COLORS[k], alpha=0.45, label=t) for k, t in
-                 ((CAUGHT, "caught"), (HELD_NOT_CAUGHT, "held, not caught"), (FELL, "fell")))]
+                 ((Category.CAUGHT, "caught"), (Category.HELD, "held, not caught"), (Category.FELL, "fell")))]
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=9, frameon=False)
     if title:
         fig.suptitle(title, fontsize=11)
