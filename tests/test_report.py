@@ -13,8 +13,9 @@ import pytest
 from matplotlib.figure import Figure
 
 from ripjax import PAPER_PARAMS
+from ripjax.search.measures import REGION_PLANE, controller_measures
 from ripjax.viz import report as report_module
-from ripjax.viz.report import build_report, check_reproduction_dir, controller_measures
+from ripjax.viz.report import build_report, check_reproduction_dir
 from ripjax.viz.screenshot import find_chromium, page_width, screenshot
 
 CLAIMS = [
@@ -149,7 +150,7 @@ def test_region_categories_of_the_report_match_verdicts():
     m = controller_measures({"C2": C2}, PAPER_PARAMS, limits=(None,), resolution=0.5, n_box=4,
                             region_points=(5, 4))["C2"]
     # the grid as the report describes it (REGION_PLANE: x axis, y axis and their ranges; rows are y)
-    ax_x, ax_y, xr, yr = report_module.REGION_PLANE
+    ax_x, ax_y, xr, yr = REGION_PLANE
     gx, gy = np.meshgrid(np.linspace(*xr, 5), np.linspace(*yr, 4))
     x0 = np.zeros((20, 4))
     x0[:, int(ax_x[1]) - 1], x0[:, int(ax_y[1]) - 1] = gx.ravel(), gy.ravel()

@@ -149,14 +149,14 @@ def _starts(grids: list):
     import numpy as np
 
     from ..metrics import axis_states
+    from ..states import plane_states
 
     values = [np.linspace(lo, hi, n) for _, lo, hi, n in grids]
     names = [g[0] for g in grids]
     if len(grids) == 1:
         x0 = axis_states(names[0], values[0])
     else:
-        X, Y = np.meshgrid(values[0], values[1])  # (ny, nx)
-        x0 = axis_states(names[0], X.ravel()) + axis_states(names[1], Y.ravel())
+        x0 = plane_states(names[0], names[1], values[0], values[1])  # (ny, nx) order
     return values, names, x0
 
 

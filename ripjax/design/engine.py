@@ -33,6 +33,7 @@ import ripjax
 from ..errors import InputError
 from ..place import check_pole_set
 from ..poles import canonical_order
+from ..states import plane_states
 from . import _compute as cp
 
 if TYPE_CHECKING:
@@ -154,10 +155,7 @@ def grid_states(plane: str, n: int, region: cp.RegionBox):
     """``(xs (n,), ys (n,), X (n*n, 4))``: start ``X[j*n + i]`` is ``(xs[i], ys[j])`` in ``plane``."""
     (i, xlo, xhi), (j, ylo, yhi) = plane_axes(plane, region)
     xs, ys = np.linspace(xlo, xhi, n), np.linspace(ylo, yhi, n)
-    gx, gy = np.meshgrid(xs, ys)
-    X = np.zeros((n * n, 4))
-    X[:, i], X[:, j] = gx.ravel(), gy.ravel()
-    return xs, ys, X
+    return xs, ys, plane_states(i, j, xs, ys)
 
 
 @dataclass

@@ -9,9 +9,9 @@ external resources), rendered with :class:`string.Template` from the files under
   the spot;
 * optimised pole sets: ``results/optimized_poles.json`` if present, else the sets shipped with ripjax
   (``ripjax/data/optimized_poles.json``), or a file given explicitly.  Every set is measured beside C1
-  and C2 without and with a 10 V limit (:func:`controller_measures`): held and caught shares of a
-  Sobol sample of the design box, reaches for both criteria, peak voltage, arm travel and settling
-  from a pendulum start of 0.3 rad; region maps (caught / held / fell) and MP against the pendulum
+  and C2 without and with a 10 V limit (:func:`ripjax.search.measures.controller_measures`; the page
+  draws what it returns): held and caught shares of a Sobol sample of the design box, reaches for both
+  criteria, peak voltage, arm travel and settling from a pendulum start of 0.3 rad; region maps (caught / held / fell) and MP against the pendulum
   start as figures;
 * optionally an animation GIF from ``ripjax animate``.
 """
@@ -24,12 +24,10 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from ..params import PARAM_UNITS, Params
 from ..poles import packaged_optimized_path
+from ..search.measures import LIMITS, REGION_PLANE, SWEEP_ANGLES, controller_measures, limit_key, region_plane_axes
 from ._html import Html, html_figure, html_table, page_template, png_bytes
-from .measures import LIMITS, REGION_PLANE, SWEEP_ANGLES, controller_measures, limit_key, limit_text, region_categories
 from .mp_plots import plot_mp_panels
 from .recorded import load_optimized_sets, recorded_table
 
@@ -37,10 +35,11 @@ if TYPE_CHECKING:
     import os
     from collections.abc import Callable
 
-__all__ = ["build_report", "check_reproduction_dir", "controller_measures", "region_categories", "recorded_table",
-           "plot_mp_panels", "packaged_optimized_path", "REPRODUCTION_FILES", "LIMITS", "SWEEP_ANGLES", "REGION_PLANE"]
+__all__ = ["build_report", "check_reproduction_dir", "limit_text", "recorded_table", "plot_mp_panels",
+           "packaged_optimized_path", "REPRODUCTION_FILES"]
 """The report's own names and, for the callers that import them from here, those of its parts:
-``measures.py``, ``recorded.py``, ``mp_plots.py``."""
+``recorded.py``, ``mp_plots.py``.  What it measures of each pole set is computed by
+:mod:`ripjax.search.measures` (``controller_measures``, ``LIMITS``, ``SWEEP_ANGLES``, ``REGION_PLANE``)."""
 
 REPRODUCTION_FILES = ("summary.json", "paper_vs_ripjax.md", "linearization_check.csv")
 """The files a reproduction folder must hold for the report."""
@@ -67,6 +66,11 @@ def check_reproduction_dir(path: str | os.PathLike[str]) -> Path:
 
 # ----------------------------------------------------------------------------------------------
 # the optimised pole sets' section
+
+
+def limit_text(u_max: float | None) -> str:
+    """A voltage limit in words for the page: ``"no voltage limit"`` or ``"|u| ≤ 10 V"``."""
+    return "no voltage limit" if u_max is None else f"|u| ≤ {float(u_max):g} V"
 
 
 def _num(v, fmt="{:.3f}", *, fell=False):
@@ -122,12 +126,12 @@ def _pole_sets_table(sets: dict, measures: dict) -> Html:
 def _optimized_figures(sets: dict, measures: dict, limits) -> tuple:
     from .regions import plot_region_maps
 
-    ax_x, ax_y, xr, yr = REGION_PLANE
+    ax_x, ax_y = REGION_PLANE[:2]
     regions, sweeps = [], []
     for u_max in limits:
         key = limit_key(u_max)
         any_r = next(iter(measures.values()))["by_limit"][key]["regions"]
-        xs, ys = np.linspace(*xr, any_r.shape[1]), np.linspace(*yr, any_r.shape[0])
+        xs, ys = region_plane_axes(any_r.shape[1], any_r.shape[0])
         panels = {n: (m["by_limit"][key]["regions"], sets[n]["poles"]) for n, m in measures.items()}
         # two panels a row at the page's width (about 1000 px): the text at its drawn size, not shrunk
         fig = plot_region_maps(xs, ys, panels, ax_x, ax_y, ncols=min(2, len(panels)),
@@ -147,7 +151,7 @@ def _optimized_figures(sets: dict, measures: dict, limits) -> tuple:
 def _optimized_section(opt_path, explicit: bool, params: Params, *, resolution: float, n_box: int, region_points,
                        t_final: float, dt: float, step) -> str:
     from ..place import C1, C2
-    from ..search.problem import DEFAULT_REGION
+    from ..states import DEFAULT_REGION
 
     packaged = packaged_optimized_path()
     source = None

@@ -19,8 +19,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..closed_loop import simulate
-from ..metrics import AXES, FAIL_ANGLE, max_pendulum_angle, verdicts
+from ..metrics import FAIL_ANGLE, max_pendulum_angle, verdicts
 from ..search.space import DEFAULT_BOX
+from ..states import plane_states
 from .regions import outcome_categories, plot_region_maps
 from .responses import plot_responses
 from .style import new_figure, poles_label, save
@@ -146,13 +147,11 @@ def _region_figures(runs, name, out_dir, grid) -> list:
     written = []
     for ax_x, ax_y, xr, yr in PLANES:
         xs, ys = np.linspace(*xr, grid[0]), np.linspace(*yr, grid[1])
-        gx, gy = np.meshgrid(xs, ys)
-        x0 = np.zeros((gx.size, 4))
-        x0[:, AXES[ax_x]], x0[:, AXES[ax_y]] = gx.ravel(), gy.ravel()
+        x0 = plane_states(ax_x, ax_y, xs, ys)
         panels = {}
         for key in ("C1", "C2", "gradient"):
             v = verdicts(np.asarray(runs[key]["K"]), x0, u_max=u_max)
-            panels[_LABEL[key]] = (outcome_categories(v).reshape(gx.shape), _complex(runs[key]["poles"]))
+            panels[_LABEL[key]] = (outcome_categories(v).reshape(ys.size, xs.size), _complex(runs[key]["poles"]))
         fig = plot_region_maps(xs, ys, panels, ax_x, ax_y,
                                title=f"Outcome over the ({ax_x}(0), {ax_y}(0)) plane, other states 0 "
                                      f"({setting_title(name, u_max)})")

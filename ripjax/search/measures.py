@@ -1,0 +1,164 @@
+"""What the report measures of each pole set (issue 19, item 3: viz computes nothing): one batch of
+verdicts over the design box, the axes, a pendulum sweep and a plane of starts, per voltage limit
+(:func:`controller_measures`); :mod:`ripjax.viz.report` draws the result.
+
+The constants fix what is measured: :data:`LIMITS` (none and 10 V), :data:`SWEEP_ANGLES` (the MP
+figures' pendulum starts) and :data:`REGION_PLANE` (the region maps' plane, a
+:func:`ripjax.states.plane_states` grid).  Per limit, from one :func:`ripjax.metrics.verdicts` call:
+
+* the held and caught shares of the box, ``mean(held)`` and ``mean(caught)`` over its Sobol starts;
+* the reaches, ``max d`` with every ``+/- d' e_axis``, ``d' <= d`` on the grid, held (or caught)
+  (:func:`ripjax.metrics.reach_from_mask`);
+* from ``x0 = [0, 0.3, 0, 0]``: the peak voltage, the arm travel, the verdict and the 2 % settling time;
+* MP (eq. 27) over the sweep, and the :class:`ripjax.metrics.Category` of every start of the plane.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..params import Params
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable
+
+    from ..metrics import Verdicts
+
+__all__ = ["controller_measures", "region_categories", "region_plane_axes", "limit_key", "LIMITS", "SWEEP_ANGLES",
+           "REGION_PLANE"]
+
+LIMITS = (None, 10.0)
+"""The voltage limits every pole set is measured under: none (the paper's model) and 10 V."""
+
+SWEEP_ANGLES = np.linspace(-1.5, 1.5, 301)
+"""Initial pendulum angles (rad) of the report's MP figures."""
+
+REGION_PLANE = ("x2", "x4", (-math.pi / 2, math.pi / 2), (-10.0, 10.0))
+"""The plane of the report's region maps: pendulum angle and rate over the design box, arm at rest."""
+
+
+def _linearize_jit(params: Params) -> tuple:
+    """``linearize`` compiled as one program (eager ``jacfwd`` costs seconds of op-by-op dispatch)."""
+    import jax
+
+    from ..linearize import linearize
+
+    return tuple(np.asarray(M) for M in jax.jit(linearize)(params))
+
+
+def limit_key(u_max: float | None) -> str:
+    """The key of a voltage limit in the measures: ``"none"`` or the limit in V (``"10"``)."""
+    return "none" if u_max is None else f"{float(u_max):g}"
+
+
+def region_plane_axes(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """The grid values ``(xs (nx,), ys (ny,))`` of :data:`REGION_PLANE` at ``nx x ny`` points."""
+    _, _, xr, yr = REGION_PLANE
+    return np.linspace(*xr, nx), np.linspace(*yr, ny)
+
+
+def region_categories(v: Verdicts, ny: int, nx: int) -> np.ndarray:
+    """The region-map categories (:func:`ripjax.metrics.categories`) of a grid of verdicts, (ny, nx)."""
+    from ..metrics import categories
+
+    return categories(v.held, v.caught).reshape(ny, nx)
+
+
+def _starts(resolution: float, n_box: int, region_points: tuple[int, int]) -> tuple[dict, np.ndarray, np.ndarray]:
+    """``(blocks {name: starts}, d2, d1)``: every start one limit's batch runs, by block, and the reach grids."""
+    from ..metrics import axis_states
+    from ..states import DEFAULT_REGION, plane_states, sobol_states
+
+    d2 = np.linspace(0.0, 1.5, int(np.ceil(1.5 / resolution)) + 1)
+    d1 = np.linspace(0.0, math.pi, int(np.ceil(math.pi / max(resolution, 1e-2))) + 1)
+    plane = plane_states(REGION_PLANE[0], REGION_PLANE[1], *region_plane_axes(*region_points))
+    blocks = {"box": sobol_states(n_box, DEFAULT_REGION, seed=0), "x2+": axis_states("x2", d2),
+              "x2-": axis_states("x2", -d2), "x1+": axis_states("x1", d1), "x1-": axis_states("x1", -d1),
+              "x1=1": axis_states("x1", [1.0]), "x2=0.3": axis_states("x2", [0.3]),
+              "sweep": axis_states("x2", SWEEP_ANGLES), "plane": plane}
+    return blocks, d2, d1
+
+
+def _limit_measures(v: Verdicts, part: Callable, k03: int, d2: np.ndarray, d1: np.ndarray, settling: float | None,
+                    u_max: float | None, region_points: tuple[int, int]) -> dict:
+    """One limit's measures of one gain from its batch's verdicts ``v`` (``part(a, block)``: a block's rows)."""
+    from ..closed_loop import VERDICTS
+    from ..metrics import reach_from_mask
+
+    held, caught = np.asarray(v.held), np.asarray(v.caught)
+    nx, ny = region_points
+
+    def reach(ok, axis, d):
+        return reach_from_mask(part(ok, f"{axis}+"), part(ok, f"{axis}-"), d)
+
+    return {
+        "u_max": u_max,
+        "held_box": float(part(held, "box").mean()),
+        "caught_box": float(part(caught, "box").mean()),
+        "reach_x2_held": reach(held, "x2", d2),
+        "reach_x2_caught": reach(caught, "x2", d2),
+        "reach_x1_held": reach(held, "x1", d1),
+        "reach_x1_caught": reach(caught, "x1", d1),
+        "mp_x1_1.0_rad": float(part(v.mp, "x1=1")[0]),
+        "peak_u_x2_0.3_V": float(v.peak_u[k03]),
+        "arm_travel_x2_0.3_rad": float(v.arm_travel[k03]),
+        "verdict_x2_0.3": VERDICTS[int(v.verdict[k03])],
+        "settling_x2_0.3_s": settling,
+        "sweep": part(v.mp, "sweep"),
+        "sweep_caught": part(caught, "sweep"),
+        "regions": region_categories(type(v)(*(part(np.asarray(a), "plane") for a in v)), ny, nx),
+    }
+
+
+def controller_measures(pole_sets: dict, params: Params, *, limits: Iterable[float | None] = LIMITS,
+                        resolution: float = 1e-3, t_final: float = 5.0, dt: float = 1e-3, n_box: int = 1024,
+                        region_points: tuple[int, int] = (49, 33), step: Callable[[str], None] | None = None) -> dict:
+    """Measures of each pole set of ``pole_sets`` (``{name: poles}``) on ``params`` under each limit.
+
+    Returns ``{name: {"K": [...], "by_limit": {"none" | "10": measures}}}``; per limit (one
+    :func:`ripjax.metrics.verdicts` call over all starts, so held and caught come from the same runs):
+
+    * ``held_box``, ``caught_box``: shares of ``n_box`` scrambled Sobol starts (seed 0) in
+      :data:`ripjax.states.DEFAULT_REGION`;
+    * ``reach_x2_held``/``reach_x2_caught`` (grid ``resolution`` up to 1.5 rad) and
+      ``reach_x1_held``/``reach_x1_caught`` (grid ``max(resolution, 0.01)`` up to pi), as
+      :func:`ripjax.metrics.axis_reach` defines them;
+    * ``mp_x1_1.0_rad``: MP from ``[1, 0, 0, 0]`` (experiment 1 at d = 1);
+    * from ``[0, 0.3, 0, 0]``: ``peak_u_x2_0.3_V``, ``arm_travel_x2_0.3_rad``, ``verdict_x2_0.3``
+      (``"held"``/``"fell"``/...) and ``settling_x2_0.3_s`` (2 % band; ``None``: not settled or fell);
+    * ``sweep``, ``sweep_caught``: MP and caught over :data:`SWEEP_ANGLES` (pendulum starts);
+    * ``regions``: (ny, nx) categories over :data:`REGION_PLANE` with ``region_points = (nx, ny)``.
+    """
+    from ..closed_loop import simulate
+    from ..metrics import settling_time, verdicts
+    from ..place import place
+
+    A, B, _, _ = _linearize_jit(params)
+    blocks, d2, d1 = _starts(resolution, n_box, region_points)
+    cuts = dict(zip(blocks, np.cumsum([0] + [b.shape[0] for b in blocks.values()])[:-1], strict=True))
+    x0 = np.concatenate(list(blocks.values()))
+    kw = dict(params=params, t_final=t_final, dt=dt)
+
+    def part(a, key):
+        return a[cuts[key]:cuts[key] + blocks[key].shape[0]]
+
+    k03 = cuts["x2=0.3"]
+    out = {}
+    for k, (name, poles) in enumerate(pole_sets.items()):
+        K = np.asarray(place(A, B, np.asarray(poles, dtype=np.complex128)), dtype=np.float64)
+        by_limit = {}
+        for u_max in limits:
+            if step is not None:
+                limit = "no limit" if u_max is None else f"|u| <= {u_max:g} V"
+                step(f"measures of {name} ({k + 1} of {len(pole_sets)} pole sets, {limit}): {x0.shape[0]} starts"
+                     + (" (compiles first)" if k == 0 else ""))
+            v = verdicts(K, x0, u_max=u_max, **kw)
+            tr = simulate(K, [0.0, 0.3, 0.0, 0.0], u_max=u_max, **kw)
+            fell03 = int(v.verdict[k03]) != 0
+            settling = None if fell03 else settling_time(np.asarray(tr.t), np.asarray(tr.x))
+            by_limit[limit_key(u_max)] = _limit_measures(v, part, k03, d2, d1, settling, u_max, region_points)
+        out[name] = {"K": K.tolist(), "by_limit": by_limit}
+    return out
