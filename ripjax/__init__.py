@@ -74,6 +74,8 @@ _CORE = {
     "format_poles": "ripjax.poles",
     "parse_poles": "ripjax.poles",
     "use_all_cpu_cores": "ripjax.sharding",
+    "rig_measures": "ripjax.search.rig_measures",  # the search layer's robust measures, imported on first use
+    "rig_sensitivity": "ripjax.search.rig_measures",
 }
 """The core names ``import ripjax`` offers, each imported (with JAX) on first use: ``import ripjax``
 itself costs no JAX import, so ``ripjax --help`` and one-line argument errors answer at once."""

@@ -3,7 +3,7 @@ plane grids of the region maps.
 
 One home for the states every measure is taken on (issue 19, item 3): the search trains and validates
 on :func:`sobol_states` of :data:`DEFAULT_REGION`, and the rig's robust measures
-(:func:`ripjax.rig.rig_measures`) use the same sets, so "4096 states, seed 0" means the same starts
+(:func:`ripjax.search.rig_measures.rig_measures`) use the same sets, so "4096 states, seed 0" means the same starts
 in ``ripjax measure``, ``ripjax measure --rig`` and ``ripjax optimize``.  :func:`plane_states` is the
 one plane grid of starts (two state components on a grid, the others 0) that the report's and the search
 figures' region maps, ``ripjax sweep`` and the designer simulate.

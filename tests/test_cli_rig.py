@@ -12,7 +12,8 @@ from conftest import rows, run_here
 from PIL import Image
 
 import ripjax
-from ripjax.rig import DEFAULT_RIG, RigProfile, rig_measures, rig_trace, rig_verdicts
+from ripjax.rig import DEFAULT_RIG, RigProfile, rig_trace, rig_verdicts
+from ripjax.search.rig_measures import rig_measures
 from ripjax.search.robust import rig_hard_caught  # noqa: F401  (the robust search must import)
 
 T = 0.5  # the simulated horizon of most tests (a whole number of 1 ms and 2 ms samples)

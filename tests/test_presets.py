@@ -10,7 +10,8 @@ import ripjax
 from ripjax import PAPER_PARAMS
 from ripjax.errors import InputError
 from ripjax.params import PRESETS_DIR, load_params, preset_names
-from ripjax.rig import DEFAULT_RIG, RigProfile, load_rig, rig_measures, rig_names, sample_plants
+from ripjax.rig import DEFAULT_RIG, RigProfile, load_rig, rig_names, sample_plants
+from ripjax.search.rig_measures import rig_measures
 
 # the published constants, as the data sheets give them (docs/furuta.md), lumped here independently of the files
 SRV02 = dict(Rm=2.6, kt=7.68e-3, km=7.68e-3, Kg=70.0, eta_g=0.90, eta_m=0.69)

@@ -10,6 +10,7 @@ import ripjax
 from ripjax import rig as rigmod
 from ripjax.errors import InputError
 from ripjax.rig import DEFAULT_RIG, RigProfile, load_rig, rig_simulate, rig_verdicts, sample_plants
+from ripjax.search.rig_measures import rig_measures
 from ripjax.search.verify import numpy_dynamics
 
 TWO_PI = 2 * math.pi
@@ -204,10 +205,10 @@ def test_rig_measures_params_is_the_nominal_plant(gains):
     K = gains["C2"]
     X = np.array([[0.0, 0.3, 0.0, 0.0], [0.2, -0.5, 0.0, 1.0], [0.0, 0.9, 0.0, 0.0], [0.5, 0.1, 1.0, 0.0]])
     heavy = ripjax.PAPER_PARAMS.replace(m=0.16)
-    m_def = rigmod.rig_measures(K, M=2, x0=X, t_final=1.0)
-    m_tab = rigmod.rig_measures(K, M=2, x0=X, t_final=1.0, params=ripjax.PAPER_PARAMS)
+    m_def = rig_measures(K, M=2, x0=X, t_final=1.0)
+    m_tab = rig_measures(K, M=2, x0=X, t_final=1.0, params=ripjax.PAPER_PARAMS)
     assert m_def == m_tab
-    m = rigmod.rig_measures(K, M=2, x0=X, t_final=1.0, params=heavy)
+    m = rig_measures(K, M=2, x0=X, t_final=1.0, params=heavy)
     plants = sample_plants(2, 0.1, 0, nominal=heavy)
     per = rig_verdicts(K, X, params=plants, t_final=1.0).caught.mean(axis=1)
     assert m["caught_per_plant"] == per.tolist()
@@ -217,7 +218,7 @@ def test_rig_measures_params_is_the_nominal_plant(gains):
     mp_heavy = rig_verdicts(K, X, params=heavy, t_final=1.0).mp
     assert np.abs(mp_heavy - rig_verdicts(K, X, t_final=1.0).mp).max() > 1e-3  # the plant matters
     with pytest.raises(InputError, match="one nominal plant"):
-        rigmod.rig_measures(K, M=2, x0=X, t_final=1.0, params=plants)
+        rig_measures(K, M=2, x0=X, t_final=1.0, params=plants)
 
 
 # ---------------------------------------------------------------- (c) input errors, one line
@@ -324,7 +325,7 @@ def test_rig_measures_small(gains):
     from ripjax.search.problem import DEFAULT_REGION, sobol_states
 
     X = np.concatenate([X, sobol_states(16, DEFAULT_REGION, seed=0)])  # the plants differ on these
-    m = rigmod.rig_measures(K, M=3, x0=X, t_final=2.0)
+    m = rig_measures(K, M=3, x0=X, t_final=2.0)
     plants = sample_plants(3, DEFAULT_RIG.tolerance, seed=0)
     per = []
     for i in range(3):

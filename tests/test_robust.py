@@ -96,7 +96,8 @@ def test_searches_keep_their_best_iterate_and_history(plants3):
 
 def test_sensitivity_is_one_parameter_at_a_time(gains):
     """Each entry equals rig_verdicts on the plant with that one parameter moved to the tolerance's end."""
-    from ripjax.rig import TOLERANT_FIELDS, rig_sensitivity
+    from ripjax.rig import TOLERANT_FIELDS
+    from ripjax.search.rig_measures import rig_sensitivity
 
     X = np.array([[0.0, 0.2, 0.0, 0.0], [0.0, 0.75, 0.0, 0.0], [1.0, -0.3, 0.0, 2.0], [0.0, 0.8, 0.0, -1.0]])
     rig = DEFAULT_RIG.replace(tolerance=0.3)

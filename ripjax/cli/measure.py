@@ -38,7 +38,7 @@ writes measures.json (everything, per pole set), measures.csv (one row per pole 
 params.toml.  held: MP < pi over t_f; caught: held and back home at t_f (|x1 - x1_ref| <= 0.1 rad,
 |x2| <= 0.05 rad, |x3|, |x4| <= 0.5 rad/s).  A reach printed as ">= 3.142 (the searched limit)" did not
 fail anywhere on the searched range.
-With --rig (e.g. --rig default --plants 16): the robust measures of ripjax.rig.rig_measures instead, per
+With --rig (e.g. --rig default --plants 16): the robust measures of ripjax.rig_measures instead, per
 pole set: the caught fraction on the rig, mean / worst / 10 % quantile over --plants plants drawn within
 the profile's tolerance around the nominal plant (--params, --plant-seed), on the nominal plant, and on
 the ideal loop (same voltage limit), over --n-validation Sobol states; measures.json and measures.csv."""
@@ -59,7 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a start whose arm travels farther (max |x1| > RAD) is not caught (default: none)")
     p.add_argument("--reach-resolution", type=positive_float, default=1e-3, metavar="RAD", action=Given,
                    help="grid spacing of the axis reaches (default 0.001)")
-    add_rig(p, "measures.json then holds the robust measures (ripjax.rig.rig_measures)")
+    add_rig(p, "measures.json then holds the robust measures (ripjax.rig_measures)")
     add_plants(p, 16)
     add_run_options(p)
 
@@ -129,11 +129,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_rig(args, params, controllers, K, rig) -> int:
-    """measure --rig: ripjax.rig.rig_measures per pole set."""
+    """measure --rig: ripjax.search.rig_measures.rig_measures per pole set."""
     import json
 
     from ..poles import format_poles
-    from ..rig import rig_measures
+    from ..search.rig_measures import rig_measures
     from .feedback import stage
 
     results = {}

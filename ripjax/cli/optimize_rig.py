@@ -108,8 +108,9 @@ def _rig_search(args, rig, theta0, init, n_train, n_validation, out: Path) -> di
     import jax
     import numpy as np
 
-    from ..rig import rig_measures, sample_plants
+    from ..rig import sample_plants
     from ..search.checkpoint import write_json_atomic
+    from ..search.rig_measures import rig_measures
     from ..search.robust import run_robust_cmaes, run_robust_gradient
     from ..search.space import theta_to_poles
     from ..states import sobol_states

@@ -36,17 +36,17 @@ Rig profile files (TOML) hold any of the keys of :class:`RigProfile` at the top 
 Rig profiles ship for the presets (``load_rig("srv02-rotpen")``, ``--rig qube-servo-2``, see
 :func:`rig_names`): each file gives its sources.
 
-The package in three modules, one concept each: ``ripjax.rig.profile`` (what a rig is: the
-profile, its file, its limits and the plants drawn within its tolerance), ``ripjax.rig.loop`` (the
-sampled loop: encoders, rate filter, the held input, and its verdicts, trajectories and traces) and
-``ripjax.rig.measures`` (robust measures of a gain over drawn plants, and the sensitivity to each
-tolerance).  Every name is importable from ``ripjax.rig``.
+The package in two modules, one concept each: ``ripjax.rig.profile`` (what a rig is: the
+profile, its file, its limits and the plants drawn within its tolerance) and ``ripjax.rig.loop`` (the
+sampled loop: encoders, rate filter, the held input, and its verdicts, trajectories and traces).  Every
+name is importable from ``ripjax.rig``.  The robust measures of a gain over drawn plants and the
+sensitivity to each tolerance are measures over state sets, so they live in the search layer:
+:mod:`ripjax.search.rig_measures` (also ``ripjax.rig_measures``, ``ripjax.rig_sensitivity``).
 """
 
 from __future__ import annotations
 
 from .loop import RigTrace, quantise, rig_constants, rig_rollout, rig_simulate, rig_trace, rig_verdicts
-from .measures import rig_measures, rig_sensitivity
 from .profile import (
     DEFAULT_RIG,
     RIG_LIMITS,
@@ -61,5 +61,5 @@ from .profile import (
 )
 
 __all__ = ["RigProfile", "DEFAULT_RIG", "load_rig", "sample_plants", "quantise", "rig_verdicts", "rig_simulate",
-           "rig_rollout", "rig_constants", "rig_measures", "rig_sensitivity", "rig_trace", "RigTrace",
+           "rig_rollout", "rig_constants", "rig_trace", "RigTrace",
            "TOLERANT_FIELDS", "check_rig", "RIG_LIMITS", "rig_names", "tolerant_fields", "RIGS_DIR"]

@@ -1,5 +1,13 @@
 """Robust measures of a gain on a rig: the caught fraction over plants drawn within the rig's tolerance,
-and which parameter's tolerance matters (on the state sets of :mod:`ripjax.states`)."""
+and which parameter's tolerance matters (on the state sets of :mod:`ripjax.states`).
+
+Measures over Sobol sets and sampled plants, so they live in the search layer beside the search's own
+measures (issue 19, item 3), on top of the rig's loop in core (:func:`ripjax.rig.rig_verdicts`).  For
+``M`` plants ``p_m`` drawn within the tolerance and the states ``X``:
+``caught(p_m) = mean_x caught(x, p_m)``; :func:`rig_measures` reports their mean, minimum and 10 %
+quantile; :func:`rig_sensitivity` the caught fraction with one parameter at ``(1 -/+ tol)`` times
+nominal and ``drop = caught(nominal) - min(low, high)``.  Also ``ripjax.rig_measures`` and
+``ripjax.rig_sensitivity``."""
 
 from __future__ import annotations
 
@@ -10,11 +18,12 @@ import numpy as np
 from ..errors import InputError
 from ..metrics import DEFAULT_SETTLE, SettleTolerance, verdicts
 from ..params import PAPER_PARAMS, Params
+from ..rig.loop import is_batched, rig_verdicts
+from ..rig.profile import DEFAULT_RIG, RigProfile, sample_plants, tolerant_fields
 from ..states import sobol_states
-from .loop import is_batched, rig_verdicts
-from .profile import DEFAULT_RIG, RigProfile, sample_plants, tolerant_fields
 
 __all__ = ["rig_measures", "rig_sensitivity"]
+
 
 def rig_measures(K, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0, n_states: int = 4096, x0=None,
                  t_final=5.0, dt=1e-3, settle: SettleTolerance = DEFAULT_SETTLE, params: Params = PAPER_PARAMS) -> dict:
