@@ -72,15 +72,12 @@ def _gain(poles_or_K, kind: str, A, B, params) -> np.ndarray:
     if kind not in ("auto", "poles", "K"):
         raise InputError(f"kind must be 'auto', 'poles' or 'K', got {kind!r}")
     if isinstance(poles_or_K, str):
-        if kind == "K":
-            raise InputError("kind='K' needs a numeric gain vector, got a string")
-        from .poles import parse_poles
-
-        return place(A, B, parse_poles(poles_or_K, params=params))
+        raise InputError(f"closed_loop_statespace takes poles or a gain as numbers, got the text {poles_or_K!r}: "
+                         f"read pole text with ripjax.parse_poles({poles_or_K!r}, params=params) first")
     try:
         v = np.asarray(poles_or_K)
     except (TypeError, ValueError):
-        raise InputError(f"poles_or_K must be 4 poles, a pole string or a gain K, got {type(poles_or_K).__name__}"
+        raise InputError(f"poles_or_K must be 4 poles or a gain K, got {type(poles_or_K).__name__}"
                          ) from None
     if v.shape not in ((4,), (1, 4), (4, 1)):
         raise InputError(f"poles_or_K must hold 4 values (4 poles or the gain K, shape (4,), (1, 4) or (4, 1)), "
@@ -160,17 +157,18 @@ def lqr(Q: ArrayLike, R: ArrayLike | float, params: Params = PAPER_PARAMS) -> tu
     return K, E
 
 
-def closed_loop_statespace(poles_or_K: ArrayLike | str, params: Params = PAPER_PARAMS, *, kind: str = "auto",
+def closed_loop_statespace(poles_or_K: ArrayLike, params: Params = PAPER_PARAMS, *, kind: str = "auto",
                            reference: str = "x1") -> control.StateSpace:
     """The closed loop ``u = -K (x - r e_ref)`` on the linearisation, as a ``control.StateSpace``.
 
     Args:
-        poles_or_K: the controller: four poles (a pole string such as ``"C2"``,
-            ``"[-1 -5 -1+3i -1-3i]"`` or ``"lqr:Q=diag(10,10,1,1),R=1"``, or a complex array such as
-            :data:`ripjax.C2`), placed on the linearisation of ``params``; or a real gain ``K`` of shape
-            (4,), (1, 4) or (4, 1) (as ``control.place``/``control.lqr`` return it).
+        poles_or_K: the controller: four poles (a complex array such as :data:`ripjax.C2`), placed on
+            the linearisation of ``params``; or a real gain ``K`` of shape (4,), (1, 4) or (4, 1) (as
+            ``control.place``/``control.lqr`` return it).  Pole text (``"C2"``,
+            ``"lqr:Q=diag(10,10,1,1),R=1"``) is read by the pole module only:
+            ``closed_loop_statespace(ripjax.parse_poles(text, params=params), params)``.
         params: plant parameters (Table 1 by default).
-        kind: ``"auto"`` (strings and complex arrays are poles, real arrays are gains: a real (4,) array
+        kind: ``"auto"`` (complex arrays are poles, real arrays are gains: a real (4,) array
             is ambiguous and warns that it is taken as a gain), ``"poles"`` (also for an all-real pole
             set such as ``[-1, -2, -3, -4]``) or ``"K"``.
         reference: the state the reference input ``r`` sets (``"x1"``: the arm angle, as in the

@@ -14,7 +14,7 @@ to ~4e-16 relative even for poles at -1e4, and with ``control.place`` to ~1e-12 
 
 Precision policy.
 
-* **Concrete inputs** (nothing traced: NumPy or JAX arrays, lists, a pole string): the gain is computed
+* **Concrete inputs** (nothing traced: NumPy or JAX arrays, lists): the gain is computed
   in NumPy float64 and returned as a float64 ``numpy.ndarray``, whatever JAX's ``jax_enable_x64`` says.
   The result is then *checked*: see below.
 * **Traced inputs** (``place`` inside ``jit``/``vmap``/``grad``, in any calling style: poles traced with
@@ -244,7 +244,7 @@ def _concrete_poles(poles, n: int) -> np.ndarray:
     try:
         np.asarray(poles, dtype=np.complex128)
     except (TypeError, ValueError, OverflowError):
-        raise InputError(f"poles must be {n} numbers (or a pole string such as 'C2'), got "
+        raise InputError(f"poles must be {n} numbers (pole text such as 'C2' is read by ripjax.parse_poles), got "
                          f"{type(poles).__name__}") from None
     return check_pole_set(poles, n)
 
@@ -313,9 +313,9 @@ def place(A: ArrayLike, B: ArrayLike, poles: ArrayLike | str, *, rtol: float | N
     Args:
         A: (n, n) state matrix, e.g. from :func:`ripjax.linearize` or ``control.StateSpace.A``.
         B: (n, 1) or (n,) input matrix.
-        poles: n desired closed-loop poles, closed under complex conjugation (repeats allowed); or a
-            pole string for the 4-state plant (``"C2"``, ``"[-1 -5 -1+3i -1-3i]"``, see
-            :func:`ripjax.parse_poles`).
+        poles: n desired closed-loop poles, closed under complex conjugation (repeats allowed), as
+            numbers (an array, a list).  Pole text (``"C2"``, ``"[-1 -5 -1+3i -1-3i]"``) is read by the
+            pole module only: ``place(A, B, ripjax.parse_poles("C2"))`` (issue 19: one place parses it).
         rtol: the largest accepted :func:`placement_error`; default :func:`default_rtol` of the gain's
             dtype (1e-6 for float64).
         return_error: return ``(K, error)`` and do not raise :class:`~ripjax.errors.PlacementError`
@@ -327,8 +327,9 @@ def place(A: ArrayLike, B: ArrayLike, poles: ArrayLike | str, *, rtol: float | N
         respect to ``poles`` (and ``A``, ``B``) when traced.
 
     Raises:
-        InputError: wrong number of poles, poles not closed under conjugation, non-finite input, a bad
-            shape, or an uncontrollable pair ``(A, B)`` (each checked when the input is concrete).
+        InputError: pole text instead of numbers, wrong number of poles, poles not closed under
+            conjugation, non-finite input, a bad shape, or an uncontrollable pair ``(A, B)`` (each checked
+            when the input is concrete).
         PlacementError: concrete input whose placement error exceeds ``rtol`` (very fast poles).
 
     Warns:
@@ -342,9 +343,8 @@ def place(A: ArrayLike, B: ArrayLike, poles: ArrayLike | str, *, rtol: float | N
         ((4,), dtype('float64'))
     """
     if isinstance(poles, str):
-        from .poles import parse_poles
-
-        poles = parse_poles(poles)
+        raise InputError(f"place takes the poles as numbers, got the pole text {poles!r}: read it with "
+                         f"ripjax.parse_poles({poles!r}) first (ripjax.poles)")
     if rtol is not None and not (isinstance(rtol, int | float) and rtol > 0):
         raise InputError(f"rtol must be a positive number or None, got {rtol!r}")
     traced_ab, traced_p = is_traced((A, B)), is_traced(poles)

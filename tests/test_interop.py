@@ -64,7 +64,7 @@ def test_gain_string_and_kind(plant):
     A, B, _, _ = plant
     K = np.asarray(ripjax.place(A, B, ripjax.C2), dtype=np.float64)
     by_gain = closed_loop_statespace(K, kind="K")
-    by_string = closed_loop_statespace("-5, -4.1, -5+3i, -5-3i")
+    by_string = closed_loop_statespace(ripjax.parse_poles("-5, -4.1, -5+3i, -5-3i"))  # text: the pole module
     np.testing.assert_allclose(by_gain.A, closed_loop_statespace(ripjax.C2).A, atol=1e-12)
     np.testing.assert_allclose(by_string.A, by_gain.A, atol=1e-12)
     real = closed_loop_statespace([-1.0, -2.0, -3.0, -4.0], kind="poles")
@@ -86,10 +86,11 @@ def test_reference_step_settles_where_the_dc_gain_says(plant):
     (ripjax.C2, {"kind": "K"}, "must be real"),
     ([1.0, np.nan, 0.0, 0.0], {"kind": "K"}, "finite"),
     (np.zeros((2, 4)), {}, r"got shape \(2, 4\)"),
-    ("C2", {"kind": "K"}, "numeric gain"),
+    ("C2", {"kind": "K"}, r"got the text 'C2': read pole text with ripjax.parse_poles\('C2', params=params\)"),
     (ripjax.C2, {"kind": "gain"}, "kind must be"),
     (ripjax.C2, {"reference": "x5"}, "reference must be"),
-    ("-1,-5", {}, "expected 4 poles"),
+    ("-1,-5,-1+3j,-1-3j", {}, "read pole text with ripjax.parse_poles"),
+    ([-1.0, -5.0], {"kind": "poles"}, r"got shape \(2,\)"),
 ])
 def test_errors(arg, kw, match):
     with pytest.raises(InputError, match=match):
@@ -141,7 +142,7 @@ def test_lqr_is_control_lqr_on_the_linearisation(plant):
     # a single-input gain is fixed by its poles: placing the LQR poles gives the LQR gain back
     np.testing.assert_allclose(ripjax.place(A, B, poles), K, rtol=1e-8)
     np.testing.assert_allclose(ripjax.lqr([10.0, 10.0, 1.0, 1.0], np.array([[1.0]]))[0], K, rtol=1e-14)
-    cl = closed_loop_statespace("lqr:Q=diag(10,10,1,1),R=1")
+    cl = closed_loop_statespace(ripjax.parse_poles("lqr:Q=diag(10,10,1,1),R=1"))
     np.testing.assert_allclose(cl.C[2], -K, rtol=1e-8)
 
 

@@ -113,16 +113,19 @@ def test_errors(lin):
         ripjax.place(A + 0j, B, ripjax.C1)
     with pytest.raises(InputError, match="rtol must be"):
         ripjax.place(A, B, ripjax.C1, rtol=-1.0)
+    # pole text is read by the pole module only (issue 19): place names the reader, before any work
+    with pytest.raises(InputError, match=r"got the pole text 'C2': read it with ripjax.parse_poles\('C2'\) first"):
+        ripjax.place(A, B, "C2")
     with pytest.raises(InputError, match="cannot read 'x'"):
-        ripjax.place(A, B, "-1,-5,-1+3j,x")
+        ripjax.place(A, B, ripjax.parse_poles("-1,-5,-1+3j,x"))
 
 
 def test_concrete_input_gives_a_float64_numpy_gain_matching_control_place():
     P = ripjax.to_statespace()
-    for poles in (ripjax.C1, [-1, -1, -5, -50], "[-5 -4.1 -5+3i -5-3i]"):
+    for poles in (ripjax.C1, [-1, -1, -5, -50], ripjax.parse_poles("[-5 -4.1 -5+3i -5-3i]")):
         K = ripjax.place(P.A, P.B, poles)
         assert isinstance(K, np.ndarray) and K.dtype == np.float64 and K.shape == (4,)
-        p = ripjax.parse_poles(poles) if isinstance(poles, str) else np.asarray(poles, complex)
+        p = np.asarray(poles, complex)
         # independent: the polynomial of numpy's eigenvalues of the closed loop
         np.testing.assert_allclose(np.poly(P.A - P.B @ K[None, :]), np.real(np.poly(p)), rtol=1e-12)
     Kc = control.place(P.A, P.B, ripjax.C2)  # shape (1, 4) and (4, 1) poles: accepted as they come
