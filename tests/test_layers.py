@@ -22,7 +22,8 @@ CORE_PACKAGES = {"rig"}
 
 CORE_RULES = {
     "ripjax.model": {"allowed": {"ripjax.params", "ripjax._checks", "ripjax.errors", "ripjax.furuta"}},
-    "ripjax.place": {"forbidden": {"ripjax.closed_loop", "ripjax.metrics"}},
+    "ripjax.place": {"forbidden": {"ripjax.closed_loop", "ripjax.metrics", "ripjax.poles", "ripjax.interop"}},
+    "ripjax.interop": {"forbidden": {"ripjax.poles"}},  # pole text is read by the pole module only (issue 19)
     "ripjax.linearize": {"forbidden": {"ripjax.closed_loop", "ripjax.metrics"}},
 }
 
