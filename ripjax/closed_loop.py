@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, NamedTuple, Protocol
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -34,6 +34,13 @@ from . import _checks
 from .errors import InputError
 from .model import accelerations, model_constants
 from .params import PAPER_PARAMS, Params
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from jax.typing import ArrayLike
+
+    State = tuple[jax.Array, jax.Array, jax.Array, jax.Array]
 
 __all__ = [
     "BLOWUP",
@@ -73,7 +80,7 @@ SETTLE_BAND = 0.02
 """The 2 % settling band, relative to the larger initial angle ``max(|x1(0)|, |x2(0)|)``."""
 
 
-def smooth_clip(u, u_max, width):
+def smooth_clip(u: ArrayLike, u_max: ArrayLike, width: ArrayLike) -> jax.Array:
     """``clip(u, -u_max, u_max)`` with softplus corners of ``width`` volts (identity for ``u_max = inf``).
 
     Differs from the clip by at most ``width * log 2`` (at the corners) and is strictly monotone.
@@ -107,7 +114,7 @@ class ClosedLoop:
     sat_width: Any = 0.0
     saturation: str = dataclasses.field(default="clip", metadata=dict(static=True))
 
-    def control(self, x):
+    def control(self, x: State) -> jax.Array:
         """``u`` for a state given as a tuple of four components."""
         K, r = self.K, self.x_ref
         u = -(K[0] * (x[0] - r[0]) + K[1] * (x[1] - r[1]) + K[2] * (x[2] - r[2]) + K[3] * (x[3] - r[3]))
@@ -119,18 +126,18 @@ class ClosedLoop:
         # (jnp.clip's max/min derivative costs two divisions per evaluation under jvp)
         return jnp.where(u > self.u_max, self.u_max, jnp.where(u < -self.u_max, -self.u_max, u))
 
-    def rhs(self, x, consts=None):
+    def rhs(self, x: State, consts: Any = None) -> State:
         """The closed-loop vector field for a state tuple; ``consts`` = ``model_constants(params)``."""
         consts = model_constants(self.params) if consts is None else consts
         x3dot, x4dot = accelerations(x[0], x[1], x[2], x[3], self.control(x), consts)
         return x[2], x[3], x3dot, x4dot
 
-    def with_gain(self, K) -> ClosedLoop:
+    def with_gain(self, K: ArrayLike) -> ClosedLoop:
         return dataclasses.replace(self, K=K)
 
 
-def make_loop(K, *, params: Params = PAPER_PARAMS, dt=1e-3, u_max=None, x_ref=None, sat_width=None,
-              dtype=None) -> ClosedLoop:
+def make_loop(K: ArrayLike, *, params: Params = PAPER_PARAMS, dt: float = 1e-3, u_max: float | None = None,
+              x_ref: ArrayLike | None = None, sat_width: float | None = None, dtype: Any = None) -> ClosedLoop:
     """A validated :class:`ClosedLoop` in the working precision (``dtype``: JAX's default float).
 
     ``u_max=None``: no limit.  ``sat_width`` (V, may be traced): smooth the limit's corners by that
@@ -163,10 +170,10 @@ class HeldInput:
     def __init__(self, u, dt):
         self.u, self.dt = u, dt
 
-    def control(self, x):
+    def control(self, x: State) -> jax.Array:
         return self.u
 
-    def rhs(self, x, consts):
+    def rhs(self, x: State, consts: Any) -> State:
         x3dot, x4dot = accelerations(x[0], x[1], x[2], x[3], self.u, consts)
         return x[2], x[3], x3dot, x4dot
 
@@ -189,7 +196,8 @@ class StepEvent(NamedTuple):
     frozen: Any
 
 
-def step(loop: ClosedLoop, x, frozen, consts, freeze_angle):
+def step(loop: ClosedLoop | HeldInput, x: State, frozen: jax.Array, consts: Any,
+         freeze_angle: float) -> tuple[State, StepEvent]:
     """One RK4 step of a run that is not yet frozen; returns ``(x_next, StepEvent)``.
 
     A frozen run keeps its state; a step that would blow up keeps the old state and freezes the run;
@@ -215,13 +223,14 @@ class Reduction(Protocol):
     ``finish(carry, x_final)`` -> the result.
     """
 
-    def init(self, x0): ...
-    def update(self, carry, k, x, event): ...
-    def end_chunk(self, carry): ...
-    def finish(self, carry, x_final): ...
+    def init(self, x0: jax.Array) -> Any: ...
+    def update(self, carry: Any, k: jax.Array, x: State, event: StepEvent) -> Any: ...
+    def end_chunk(self, carry: Any) -> Any: ...
+    def finish(self, carry: Any, x_final: jax.Array) -> Any: ...
 
 
-def scan_step(loop, reduction, consts, freeze_angle, store: bool):
+def scan_step(loop: ClosedLoop | HeldInput, reduction: Reduction, consts: Any, freeze_angle: float,
+              store: bool) -> Callable:
     """The ``lax.scan`` body of :func:`rollout`: carry ``(x, frozen, k, reduction carry)``; one RK4
     :func:`step` of ``loop`` (anything with ``rhs``/``dt``: also the rig's held-input loop), the step
     counter, and ``reduction.update``; emits the state when ``store``."""
@@ -236,8 +245,8 @@ def scan_step(loop, reduction, consts, freeze_angle, store: bool):
     return one
 
 
-def rollout(loop: ClosedLoop, x0, n_steps: int, reduction, *, freeze_angle=FREEZE_ANGLE, stride: int = 1,
-            store: bool = False):
+def rollout(loop: ClosedLoop, x0: jax.Array, n_steps: int, reduction: Reduction, *,
+            freeze_angle: float = FREEZE_ANGLE, stride: int = 1, store: bool = False) -> Any:
     """Run one closed loop from ``x0`` (4,) for ``n_steps`` RK4 steps and reduce it.
 
     The scan is nested: ``n_steps / stride`` chunks of ``stride`` steps (``stride`` must divide
@@ -294,7 +303,7 @@ class OutcomeReduction:
 
     loop: ClosedLoop
 
-    def init(self, x0):
+    def init(self, x0: jax.Array) -> dict:
         ax2 = jnp.abs(x0[1])
         u0 = jnp.abs(self.loop.control((x0[0], x0[1], x0[2], x0[3])))
         fell = ax2 >= FAIL_ANGLE
@@ -303,7 +312,7 @@ class OutcomeReduction:
         return dict(mp=ax2, fell_step=jnp.where(fell, 0, -1), blew_step=jnp.asarray(-1), peak_u=u0,
                     arm=jnp.abs(x0[0]), done=ax2 >= FREEZE_ANGLE, band=band, last_out=jnp.where(out0, 0, -1))
 
-    def update(self, c, k, x, event):
+    def update(self, c: dict, k: jax.Array, x: State, event: StepEvent) -> dict:
         live = ~c["done"]
         ax2 = jnp.abs(x[1])
         mp = jnp.where(live, jnp.maximum(c["mp"], ax2), c["mp"])
@@ -320,10 +329,10 @@ class OutcomeReduction:
         return dict(mp=mp, fell_step=fell_step, blew_step=blew_step, peak_u=peak_u, arm=arm, done=done,
                     band=c["band"], last_out=last_out)
 
-    def end_chunk(self, c):
+    def end_chunk(self, c: dict) -> dict:
         return c
 
-    def finish(self, c, x_final):
+    def finish(self, c: dict, x_final: jax.Array) -> Outcome:
         blew = c["blew_step"] >= 0
         verdict = jnp.where(blew, BLEW_UP, jnp.where(c["mp"] >= FAIL_ANGLE, FELL, HELD))
         event = jnp.where(blew & ((c["fell_step"] < 0) | (c["blew_step"] < c["fell_step"])), c["blew_step"],
@@ -335,17 +344,17 @@ class OutcomeReduction:
 class MPReduction:
     """MP alone (the lightest reduction: the hot path of sweeps and benchmarks), and ``x(t_f)``."""
 
-    def init(self, x0):
+    def init(self, x0: jax.Array) -> jax.Array:
         return jnp.abs(x0[1])
 
-    def update(self, mp, k, x, event):
+    def update(self, mp: jax.Array, k: jax.Array, x: State, event: StepEvent) -> jax.Array:
         mp = jnp.maximum(mp, jnp.abs(x[1]))
         return jnp.where(event.blew_up, jnp.maximum(mp, FREEZE_ANGLE), mp)
 
-    def end_chunk(self, mp):
+    def end_chunk(self, mp: jax.Array) -> jax.Array:
         return mp
 
-    def finish(self, mp, x_final):
+    def finish(self, mp: jax.Array, x_final: jax.Array) -> tuple[jax.Array, jax.Array]:
         return mp, x_final
 
 
@@ -367,7 +376,7 @@ class Trajectory(NamedTuple):
     mp: jax.Array
 
     @property
-    def fell(self):
+    def fell(self) -> jax.Array:
         """True where the run did not hold the pendulum (fell or blew up)."""
         return self.verdict != HELD
 
@@ -385,7 +394,9 @@ def _trajectory_batch(loop, x0, n_steps):
     return jax.vmap(lambda x: _trajectory_single(loop, x, n_steps))(x0)
 
 
-def simulate(K, x0, *, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3, u_max=None, x_ref=None) -> Trajectory:
+def simulate(K: ArrayLike, x0: ArrayLike, *, params: Params = PAPER_PARAMS, t_final: float = 5.0, dt: float = 1e-3,
+             u_max: float | None = None, x_ref: ArrayLike | None = None) -> Trajectory:
+
     """Simulate the nonlinear closed loop and return the whole trajectory (for plots).
 
     Args:
