@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -40,6 +40,13 @@ from .closed_loop import (
 )
 from .errors import InputError
 from .params import PAPER_PARAMS, Params
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike
+
+    from .closed_loop import ClosedLoop, Outcome
 
 __all__ = [
     "FAIL_ANGLE",
@@ -72,7 +79,7 @@ AXES = {"x1": 0, "x2": 1, "x3": 2, "x4": 3}
 """State components by name."""
 
 
-def positive_fields(obj, label: str) -> None:
+def positive_fields(obj: Any, label: str) -> None:
     """Check that every field of the frozen dataclass ``obj`` is a positive finite number (one-line
     :class:`InputError` naming ``label + field``) and store it as a float."""
     for f in dataclasses.fields(obj):
@@ -114,7 +121,7 @@ def _prepare(K, x0, params, t_final, dt, u_max, x_ref):
 
 
 @jax.jit(static_argnames=("n_steps",))
-def mp_batch(loop, x0, n_steps: int):
+def mp_batch(loop: ClosedLoop, x0: jax.Array, n_steps: int) -> tuple[jax.Array, jax.Array]:
     """The jitted kernel behind :func:`max_pendulum_angle`: ``(MP (N,), x(t_f) (N, 4))`` of the batch
     ``x0`` (N, 4) under ``loop`` (a :class:`~ripjax.closed_loop.ClosedLoop` from
     :func:`~ripjax.closed_loop.make_loop`), with no checks, chunking or sharding (a documented internal
@@ -134,7 +141,8 @@ def _map(kernel, flat):
     return _sharding.map_sharded(kernel, flat)
 
 
-def max_pendulum_angle(K, x0, *, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3, u_max=None, x_ref=None):
+def max_pendulum_angle(K: ArrayLike, x0: ArrayLike, *, params: Params = PAPER_PARAMS, t_final: float = 5.0,
+                       dt: float = 1e-3, u_max: float | None = None, x_ref: ArrayLike | None = None) -> jax.Array:
     """MP of eq. (27) for one or many initial states under ``u = -K (x - x_ref)``.
 
     Args:
@@ -168,8 +176,9 @@ def _mp_table(loops, x0, n_steps):
     return jax.vmap(lambda loop: mp_batch(loop, x0, n_steps)[0])(loops)
 
 
-def max_pendulum_angle_table(Ks, x0, *, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3, u_max=None,
-                             x_ref=None):
+def max_pendulum_angle_table(Ks: ArrayLike, x0: ArrayLike, *, params: Params = PAPER_PARAMS, t_final: float = 5.0,
+                             dt: float = 1e-3, u_max: float | None = None,
+                             x_ref: ArrayLike | None = None) -> jax.Array:
     """MP for every gain in ``Ks`` (M, 4) and every start in ``x0`` (N, 4), in one vmapped call.
 
     Returns an (M, N) array; ``[i, j]`` is MP of start ``j`` under gain ``i``.  The start axis is
@@ -187,7 +196,9 @@ def max_pendulum_angle_table(Ks, x0, *, params: Params = PAPER_PARAMS, t_final=5
     return _sharding.gather(mp.T, N).T
 
 
-def mp_and_final_state(K, x0, *, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3, u_max=None, x_ref=None):
+def mp_and_final_state(K: ArrayLike, x0: ArrayLike, *, params: Params = PAPER_PARAMS, t_final: float = 5.0,
+                       dt: float = 1e-3, u_max: float | None = None,
+                       x_ref: ArrayLike | None = None) -> tuple[jax.Array, jax.Array]:
     """Like :func:`max_pendulum_angle`, and also the state at ``t_f``: ``(MP (N,), x(t_f) (N, 4))``.
 
     ``x0`` must be (N, 4).  A frozen run reports the state it was frozen at.
@@ -211,7 +222,7 @@ class Category(enum.IntEnum):
     """caught: held and settled at t_f"""
 
 
-def categories(held, caught) -> np.ndarray:
+def categories(held: ArrayLike, caught: ArrayLike) -> np.ndarray:
     """The :class:`Category` (int8) of every start from its ``held`` and ``caught`` masks (caught counts
     only where held)."""
     held, caught = np.asarray(held, dtype=bool), np.asarray(caught, dtype=bool)
@@ -242,7 +253,8 @@ class Verdicts(NamedTuple):
     """x(t_f), (..., 4)"""
 
 
-def settled_mask(x_final, *, x_ref=None, tol: SettleTolerance = DEFAULT_SETTLE) -> np.ndarray:
+def settled_mask(x_final: ArrayLike, *, x_ref: ArrayLike | None = None,
+                 tol: SettleTolerance = DEFAULT_SETTLE) -> np.ndarray:
     """True where ``x(t_f)`` lies in the settled band around ``x_ref`` (upright origin by default)."""
     xf = np.asarray(x_final, dtype=np.float64)
     ref = np.zeros(4) if x_ref is None else np.asarray(x_ref, dtype=np.float64)
@@ -250,8 +262,9 @@ def settled_mask(x_final, *, x_ref=None, tol: SettleTolerance = DEFAULT_SETTLE) 
     return np.all(dev <= tol.as_array(), axis=-1)
 
 
-def verdicts(K, x0, *, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3, u_max=None, x_ref=None,
-             settle: SettleTolerance = DEFAULT_SETTLE, arm_limit=None) -> Verdicts:
+def verdicts(K: ArrayLike, x0: ArrayLike, *, params: Params = PAPER_PARAMS, t_final: float = 5.0, dt: float = 1e-3,
+             u_max: float | None = None, x_ref: ArrayLike | None = None, settle: SettleTolerance = DEFAULT_SETTLE,
+             arm_limit: float | None = None) -> Verdicts:
     """Held, caught and the figures behind them for every start (see the module docstring).
 
     ``arm_limit`` (rad, optional): a start whose arm travels farther (``max |x1| > arm_limit``) is not
@@ -276,8 +289,8 @@ def verdicts(K, x0, *, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3, u_ma
                              dt=dt, n_steps=n, shape=lambda a: a.reshape(lead + a.shape[1:]))
 
 
-def assemble_verdicts(outcome, *, x_ref, settle: SettleTolerance, arm_limit, dt, n_steps: int,
-                      shape=lambda a: a) -> Verdicts:
+def assemble_verdicts(outcome: Outcome, *, x_ref: ArrayLike, settle: SettleTolerance, arm_limit: float | None,
+                      dt: float, n_steps: int, shape: Callable[[np.ndarray], np.ndarray] = lambda a: a) -> Verdicts:
     """The one verdict assembly (issue 19): a batch's :class:`~ripjax.closed_loop.Outcome` fields as NumPy
     arrays, in their order, to :class:`Verdicts`: held (the run's verdict), settled (within ``settle`` of
     ``x_ref`` at t_f, and held), caught (settled, and within ``arm_limit`` if given), the event and the
@@ -292,7 +305,7 @@ def assemble_verdicts(outcome, *, x_ref, settle: SettleTolerance, arm_limit, dt,
     return Verdicts(*(shape(a) for a in (mp, verdict, ev_t, held, settled, caught, peak_u, arm, settle_t, xf)))
 
 
-def axis_states(axis: str, values) -> np.ndarray:
+def axis_states(axis: str, values: ArrayLike) -> np.ndarray:
     """Starts ``d e_axis`` (the other components 0), shape (len(values), 4), for ``axis`` in x1..x4."""
     if axis not in AXES:
         raise InputError(f"axis must be one of {list(AXES)}, got {axis!r}")
@@ -302,7 +315,7 @@ def axis_states(axis: str, values) -> np.ndarray:
     return x0
 
 
-def reach_from_mask(ok_pos, ok_neg, d) -> float:
+def reach_from_mask(ok_pos: np.ndarray, ok_neg: np.ndarray, d: np.ndarray) -> float:
     """The reach of a two-sided axis sweep: the largest grid ``d[k]`` with ``ok`` at every ``+/- d[j]``,
     ``j <= k`` (``d[0] = 0``); ``d[-1]`` when all are ok, 0 when the start at 0 already fails."""
     ok = ok_pos & ok_neg
@@ -312,16 +325,17 @@ def reach_from_mask(ok_pos, ok_neg, d) -> float:
     return float(d[first_bad - 1]) if first_bad > 0 else 0.0
 
 
-def axis_grid(axis: str, d_max: float, resolution: float):
+def axis_grid(axis: str, d_max: float, resolution: float) -> tuple[np.ndarray, np.ndarray]:
     """The grid of an axis sweep: ``d`` of spacing at most ``resolution`` over ``[0, d_max]``, and the starts
     ``+d e_axis`` then ``-d e_axis`` (shape (2 len(d), 4)), as :func:`axis_reach` and the measures use it."""
     d = np.linspace(0.0, d_max, int(np.ceil(d_max / resolution)) + 1)
     return d, np.concatenate([axis_states(axis, d), axis_states(axis, -d)])
 
 
-def axis_reach(K, axis: str = "x2", *, params: Params = PAPER_PARAMS, d_max: float = np.pi,
-               resolution: float = 1e-3, t_final: float = 5.0, dt: float = 1e-3, u_max=None,
-               criterion: str = "held", settle: SettleTolerance = DEFAULT_SETTLE, arm_limit=None) -> float:
+def axis_reach(K: ArrayLike, axis: str = "x2", *, params: Params = PAPER_PARAMS, d_max: float = np.pi,
+               resolution: float = 1e-3, t_final: float = 5.0, dt: float = 1e-3, u_max: float | None = None,
+               criterion: str = "held", settle: SettleTolerance = DEFAULT_SETTLE,
+               arm_limit: float | None = None) -> float:
     """Largest ``d`` such that every start ``+/- d' e_axis`` with ``d' <= d`` is held (or caught).
 
     Evaluated on a grid of spacing ``resolution`` over ``[0, d_max]`` on both sides; returns
@@ -344,7 +358,7 @@ def axis_reach(K, axis: str = "x2", *, params: Params = PAPER_PARAMS, d_max: flo
     return reach_from_mask(ok[: n + 1], ok[n + 1 :], d)
 
 
-def settling_time(t, x, band: float = 0.02):
+def settling_time(t: ArrayLike, x: ArrayLike, band: float = 0.02) -> float | None:
     """2 % settling time: the last time ``|x1|`` or ``|x2|`` is outside ``band`` times the larger
     initial angle, in s; ``None`` ("not settled") when the run is still outside the band at the end."""
     x = np.asarray(x)
@@ -359,7 +373,8 @@ def settling_time(t, x, band: float = 0.02):
     return float(t[last + 1])
 
 
-def held_interval(values, ok):
+def held_interval(values: ArrayLike, ok: ArrayLike) -> tuple[float, float] | None:
+
     """The interval of consecutive ``ok`` starts around the start nearest 0 of a 1-D sweep, or ``None``
     if that start already failed.  ``values`` sorted ascending."""
     values = np.asarray(values)
