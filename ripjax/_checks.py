@@ -5,22 +5,26 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import TYPE_CHECKING, Any
 
 import jax
 import numpy as np
 
 from .errors import InputError
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
 MAX_STEPS = 10_000_000
 """Most RK4 steps one call may take (10^4 s at 1 ms): beyond it a run takes hours, and float32 time
 stamps stop resolving the step."""
 
 
-def is_traced(x) -> bool:
+def is_traced(x: Any) -> bool:
     return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(x))
 
 
-def real_array(name: str, value) -> np.ndarray | jax.Array:
+def real_array(name: str, value: ArrayLike) -> np.ndarray | jax.Array:
     """``value`` as a real floating array; refuses complex, boolean, object and string input."""
     if is_traced(value):
         if not np.issubdtype(value.dtype, np.floating) and not np.issubdtype(value.dtype, np.integer):
@@ -37,7 +41,7 @@ def real_array(name: str, value) -> np.ndarray | jax.Array:
     return value if isinstance(value, jax.Array) else arr
 
 
-def check_finite(name: str, value) -> None:
+def check_finite(name: str, value: ArrayLike) -> None:
     """Raise if a concrete array holds NaN or inf (traced values are not checked)."""
     if is_traced(value):
         return
@@ -52,7 +56,7 @@ def check_last_axis(name: str, shape: tuple, n: int = 4) -> None:
         raise InputError(f"{name} must have shape ({n},) or (N, {n}), got shape {tuple(shape)}")
 
 
-def gain(name: str, K):
+def gain(name: str, K: ArrayLike) -> np.ndarray | jax.Array:
     """A gain as shape (4,): accepts (4,), and (1, 4) or (4, 1) as python-control returns it."""
     K = real_array(name, K)
     shape = tuple(K.shape)
@@ -64,7 +68,7 @@ def gain(name: str, K):
     return K
 
 
-def state_vector(name: str, x):
+def state_vector(name: str, x: ArrayLike) -> np.ndarray | jax.Array:
     x = real_array(name, x)
     if tuple(x.shape) != (4,):
         raise InputError(f"{name} must have shape (4,), got shape {tuple(x.shape)}")
@@ -72,7 +76,7 @@ def state_vector(name: str, x):
     return x
 
 
-def real_scalar(name: str, value):
+def real_scalar(name: str, value: ArrayLike) -> ArrayLike:
     """One real number (a Python number, a NumPy scalar or a 0-d array; traced values pass the dtype and
     shape checks only), returned as given."""
     if isinstance(value, bool | np.bool_):
@@ -86,7 +90,7 @@ def real_scalar(name: str, value):
     return value
 
 
-def states(name: str, x, dtype):
+def states(name: str, x: ArrayLike, dtype: Any) -> jax.Array:
     """Initial states of shape (4,) or (..., 4), real and finite, converted to ``dtype``."""
     import jax.numpy as jnp
 
@@ -102,7 +106,7 @@ def states(name: str, x, dtype):
     return jnp.asarray(x, dtype)
 
 
-def positive_float(name: str, value) -> float:
+def positive_float(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real | np.ndarray | np.generic | jax.Array):
         raise InputError(f"{name} must be a positive number, got {value!r}")
     try:
@@ -114,7 +118,7 @@ def positive_float(name: str, value) -> float:
     return v
 
 
-def n_steps(t_final, dt) -> int:
+def n_steps(t_final: float, dt: float) -> int:
     """The number of fixed steps; ``t_final`` must be a whole number of ``dt`` steps (at most MAX_STEPS)."""
     t_final = positive_float("t_final", t_final)
     dt = positive_float("dt", dt)
@@ -131,7 +135,8 @@ def n_steps(t_final, dt) -> int:
     return n
 
 
-def u_limit(u_max) -> float:
+def u_limit(u_max: float | None) -> float:
+
     """``None`` -> inf (no saturation); otherwise a positive float."""
     if u_max is None:
         return math.inf
