@@ -31,6 +31,7 @@ import math
 import numbers
 import sys
 import time
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
@@ -46,6 +47,13 @@ from .driver import CMASampler, SearchState, Step, ZerothState, run_gradient, ru
 from .gradient import gain_from_theta
 from .space import DEFAULT_BOX
 from .surrogate import SoftMPReduction, SurrogateConfig, settled_probability, success_probability
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike
+
+    from ..params import Params
 
 __all__ = ["PlantAggregate", "DEFAULT_AGGREGATE", "make_rig_value_and_grad", "rig_caught_per_plant",
            "rig_hard_caught", "run_robust_gradient", "run_robust_cmaes"]
@@ -71,7 +79,7 @@ class PlantAggregate:
     def n_worst(self, M: int) -> int:
         return max(1, min(M, int(round(self.worst_fraction * M))))
 
-    def weights(self, per_plant):
+    def weights(self, per_plant: ArrayLike) -> jax.Array:
         """Weights (M,), summing to 1, that the aggregate gives each plant (the worst set by value)."""
         per_plant = jnp.asarray(per_plant)
         M = per_plant.shape[-1]
@@ -131,9 +139,10 @@ def _rig_grad(theta, X, plants, rc, tau, softness, width, clip_q, nominal=PAPER_
     return jnp.sum(J * run_w[:, None], axis=0), aggregate(per_plant)
 
 
-def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final=5.0, dt=1e-3,
-                            config: SurrogateConfig | None = None, tau=0.15, softness=0.25, sat_width=0.5,
-                            grad_clip_quantile=0.9, aggregate: PlantAggregate = MEAN, nominal=PAPER_PARAMS):
+def make_rig_value_and_grad(X: ArrayLike, plants: Params, rig: RigProfile = DEFAULT_RIG, *, t_final: float = 5.0,
+                            dt: float = 1e-3, config: SurrogateConfig | None = None, tau: float = 0.15,
+                            softness: float = 0.25, sat_width: float = 0.5, grad_clip_quantile: float = 0.9,
+                            aggregate: PlantAggregate = MEAN, nominal: Params = PAPER_PARAMS) -> Callable:
     """``f(theta, tau=tau, softness=softness, sat_width=sat_width) -> (grad, surrogate)``: ``aggregate``
     over plants of the mean over starts of the rig's smooth caught indicator, and an estimate of its
     gradient (exact for a very fine encoder and ``grad_clip_quantile=None``); the three smoothing widths
@@ -165,13 +174,15 @@ def make_rig_value_and_grad(X, plants, rig: RigProfile = DEFAULT_RIG, *, t_final
     return f
 
 
-def rig_caught_per_plant(K, X, plants, rig=DEFAULT_RIG, t_final=5.0, dt=1e-3) -> np.ndarray:
+def rig_caught_per_plant(K: ArrayLike, X: ArrayLike, plants: Params, rig: RigProfile = DEFAULT_RIG,
+                         t_final: float = 5.0, dt: float = 1e-3) -> np.ndarray:
     """The hard caught fraction over the starts ``X``, per plant of ``plants``: (M,)."""
     M = _n_plants(plants)
     return rig_verdicts(K, X, rig=rig, params=plants, t_final=t_final, dt=dt).caught.reshape(M, -1).mean(axis=1)
 
 
-def rig_hard_caught(K, X, plants, rig=DEFAULT_RIG, t_final=5.0, dt=1e-3) -> float:
+def rig_hard_caught(K: ArrayLike, X: ArrayLike, plants: Params, rig: RigProfile = DEFAULT_RIG,
+                    t_final: float = 5.0, dt: float = 1e-3) -> float:
     """The hard caught fraction over plants x starts on the rig."""
     return float(np.mean(rig_caught_per_plant(K, X, plants, rig, t_final, dt)))
 
@@ -211,24 +222,27 @@ class RigProblem:
             X if X_grad is None else X_grad, plants, rig, t_final=t_final, dt=dt, aggregate=aggregate,
             nominal=nominal)
 
-    def gain(self, theta):
+    def gain(self, theta: ArrayLike) -> np.ndarray:
         return _gain(theta, self.lin)
 
-    def score(self, theta):
+    def score(self, theta: ArrayLike) -> tuple[float, dict]:
         h, mean, worst = _hard(theta, self.lin, self.X, self.plants, self.rig, self.t_final, self.dt, self.aggregate)
         return h, {"train_mean": mean, "train_worst": worst}
 
-    def temperatures(self, k, fraction):
+    def temperatures(self, k: int, fraction: float) -> dict:
         return {name: float(a * (b / a) ** fraction) for name, (a, b) in self.anneal.items()}
 
-    def value_and_grad(self, theta, temperatures):
+    def value_and_grad(self, theta: ArrayLike, temperatures: dict) -> Any:
         return self._f(theta, **temperatures)
 
 
-def run_robust_gradient(theta0, X, plants, budget_s=None, rig=DEFAULT_RIG, *, steps=None, lr=0.05, lr_end=None,
-                        t_final=5.0, dt=1e-3, aggregate: PlantAggregate = DEFAULT_AGGREGATE, X_grad=None,
-                        eval_every=5, tau=(0.3, 0.1), softness=(0.5, 0.15), sat_width=(1.0, 0.05),
-                        progress=False, nominal=PAPER_PARAMS) -> dict:
+def run_robust_gradient(theta0: ArrayLike, X: ArrayLike, plants: Params, budget_s: float | None = None,
+                        rig: RigProfile = DEFAULT_RIG, *, steps: int | None = None, lr: float = 0.05,
+                        lr_end: float | None = None, t_final: float = 5.0, dt: float = 1e-3,
+                        aggregate: PlantAggregate = DEFAULT_AGGREGATE, X_grad: ArrayLike | None = None,
+                        eval_every: int = 5, tau: tuple[float, float] = (0.3, 0.1),
+                        softness: tuple[float, float] = (0.5, 0.15), sat_width: tuple[float, float] = (1.0, 0.05),
+                        progress: bool = False, nominal: Params = PAPER_PARAMS) -> dict:
     """Adam ascent on the rig surrogate for ``steps`` steps (deterministic), with ``budget_s`` as an
     optional wall-clock cap (alone, the only budget) that does not count the first step (which
     compiles).  Gradients from the starts ``X_grad`` (default ``X``) x ``plants``; every
@@ -286,9 +300,12 @@ def run_robust_gradient(theta0, X, plants, budget_s=None, rig=DEFAULT_RIG, *, st
             "anneal": {"tau": list(tau), "softness": list(softness), "sat_width": list(sat_width)}, "history": history}
 
 
-def run_robust_cmaes(theta0, X, plants, budget_s=None, rig=DEFAULT_RIG, *, evaluations=None, popsize=8, sigma0=0.5,
-                     seed=1, t_final=5.0, dt=1e-3, aggregate: PlantAggregate = DEFAULT_AGGREGATE,
-                     progress=False, nominal=PAPER_PARAMS) -> dict:
+def run_robust_cmaes(theta0: ArrayLike, X: ArrayLike, plants: Params, budget_s: float | None = None,
+                     rig: RigProfile = DEFAULT_RIG, *, evaluations: int | None = None, popsize: int = 8,
+                     sigma0: float = 0.5, seed: int = 1, t_final: float = 5.0, dt: float = 1e-3,
+                     aggregate: PlantAggregate = DEFAULT_AGGREGATE, progress: bool = False,
+                     nominal: Params = PAPER_PARAMS) -> dict:
+
     """CMA-ES on the hard ``aggregate`` of the same plants x starts, for at most ``evaluations`` scored
     candidates (the start, then whole generations of ``popsize``; deterministic), with ``budget_s`` as an
     optional wall-clock cap (alone, the only budget) that does not count the start's evaluation (which
