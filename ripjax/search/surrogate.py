@@ -36,7 +36,7 @@ goes to 0), so gradients flow through saturated stretches and the search can ann
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -44,6 +44,11 @@ import jax.numpy as jnp
 from ..closed_loop import FAIL_ANGLE, ClosedLoop, rollout, smooth_clip
 from ..errors import InputError
 from ..metrics import DEFAULT_SETTLE, SettleTolerance, positive_fields
+
+if TYPE_CHECKING:
+    from jax.typing import ArrayLike
+
+    from ..closed_loop import State, StepEvent
 
 __all__ = ["SurrogateConfig", "SoftOutcome", "soft_outcome", "surrogate_batch", "smooth_clip", "chunking",
            "success_probability"]
@@ -80,12 +85,12 @@ class SurrogateConfig:
         return asdict(self)
 
 
-def success_probability(soft_mp, threshold, tau):
+def success_probability(soft_mp: ArrayLike, threshold: ArrayLike, tau: ArrayLike) -> jax.Array:
     """The smooth "held" indicator ``sigma((threshold - S) / tau)``."""
     return jax.nn.sigmoid((threshold - soft_mp) / tau)
 
 
-def chunking(n_steps: int, stride: int = 10):
+def chunking(n_steps: int, stride: int = 10) -> tuple[int, int]:
     """``(n_chunks, stride)`` covering ``n_steps``; falls back to stride 1 when it does not divide."""
     if n_steps % stride:
         return n_steps, 1
@@ -110,30 +115,30 @@ class SoftMPReduction:
     eps: float
     fall_angle: float
 
-    def init(self, x0):
+    def init(self, x0: jax.Array) -> dict:
         fall2 = self.fall_angle**2
         x2sq = jnp.minimum(x0[1] * x0[1], fall2)
         a0 = self.beta * jnp.sqrt(x2sq + self.eps)
         return dict(m=a0, s=jnp.ones_like(a0), mp2=x2sq, peak=jnp.zeros_like(x2sq), arm2=x0[0] * x0[0])
 
-    def update(self, c, k, x, event):
+    def update(self, c: dict, k: jax.Array, x: State, event: StepEvent) -> dict:
         fall2 = self.fall_angle**2
         # a blow-up counts as a fall; the clamp keeps the whirling after a fall out of S and its derivatives
         x2sq = jnp.where(event.blew_up, fall2, jnp.minimum(x[1] * x[1], fall2))
         return {**c, "peak": jnp.maximum(c["peak"], x2sq), "arm2": jnp.maximum(c["arm2"], x[0] * x[0])}
 
-    def end_chunk(self, c):
+    def end_chunk(self, c: dict) -> dict:
         a = self.beta * jnp.sqrt(c["peak"] + self.eps)
         m_new = jnp.maximum(c["m"], a)
         s = c["s"] * jnp.exp(c["m"] - m_new) + jnp.exp(a - m_new)
         return dict(m=m_new, s=s, mp2=jnp.maximum(c["mp2"], c["peak"]), peak=jnp.zeros_like(c["peak"]),
                     arm2=c["arm2"])
 
-    def finish(self, c, x_final):
+    def finish(self, c: dict, x_final: jax.Array) -> SoftOutcome:
         return SoftOutcome((c["m"] + jnp.log(c["s"])) / self.beta, jnp.sqrt(c["mp2"]), x_final, c["arm2"])
 
 
-def soft_outcome(loop: ClosedLoop, x0, n_steps: int, config: SurrogateConfig = SurrogateConfig(),
+def soft_outcome(loop: ClosedLoop, x0: jax.Array, n_steps: int, config: SurrogateConfig = SurrogateConfig(),
                  stride: int | None = None) -> SoftOutcome:
     """:class:`SoftOutcome` of one start (unbatched, pure).  The horizon is ``n_steps`` RK4 steps in
     chunks of ``stride`` (default: :func:`chunking`), so ``MP' <= S <= MP' + sqrt(eps) + log(n_chunks + 1)
@@ -143,7 +148,8 @@ def soft_outcome(loop: ClosedLoop, x0, n_steps: int, config: SurrogateConfig = S
     return rollout(loop, x0, n_steps, red, freeze_angle=config.fall_angle, stride=st)
 
 
-def settled_probability(x_final, x_ref, softness, tol: SettleTolerance = DEFAULT_SETTLE):
+def settled_probability(x_final: ArrayLike, x_ref: ArrayLike, softness: ArrayLike,
+                        tol: SettleTolerance = DEFAULT_SETTLE) -> jax.Array:
     """The smooth "settled at t_f" indicator of the module docstring (product of four sigmoids)."""
     ref = jnp.stack([x_ref[0], 0.0 * x_ref[1], 0.0 * x_ref[2], 0.0 * x_ref[3]])
     tols = jnp.asarray(tol.as_array(), x_final.dtype)
@@ -151,15 +157,17 @@ def settled_probability(x_final, x_ref, softness, tol: SettleTolerance = DEFAULT
     return jnp.prod(jax.nn.sigmoid((tols - dev) / (softness * tols)), axis=-1)
 
 
-def arm_probability(arm2, arm_limit, softness):
+def arm_probability(arm2: ArrayLike, arm_limit: ArrayLike, softness: ArrayLike) -> jax.Array:
     """The smooth arm-limit indicator ``sigma((arm_limit - sqrt(max x1^2 + eps_a)) / (softness arm_limit))``."""
     travel = jnp.sqrt(arm2 + (0.01 * arm_limit) ** 2)
     return jax.nn.sigmoid((arm_limit - travel) / (softness * arm_limit))
 
 
 @jax.jit(static_argnames=("n_steps", "config", "objective", "settle", "arm_limit"))
-def surrogate_batch(loop: ClosedLoop, x0, tau, softness, *, n_steps: int, config: SurrogateConfig = SurrogateConfig(),
-                    objective: str = "caught", settle: SettleTolerance = DEFAULT_SETTLE, arm_limit=None):
+def surrogate_batch(loop: ClosedLoop, x0: jax.Array, tau: ArrayLike, softness: ArrayLike, *, n_steps: int,
+                    config: SurrogateConfig = SurrogateConfig(), objective: str = "caught",
+                    settle: SettleTolerance = DEFAULT_SETTLE, arm_limit: float | None = None) -> tuple:
+
     """The surrogate fraction over the batch ``x0`` (N, 4), and per-start details.
 
     ``tau`` (rad) and ``softness`` are the (annealed) temperatures of the held and settled indicators;
