@@ -30,7 +30,7 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Protocol
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -39,6 +39,9 @@ import optax
 
 from .. import _testhook
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ["GradientProblem", "ZerothOrderProblem", "SearchState", "Step", "run_gradient", "ZerothState",
            "Sampler", "RandomSampler", "CMASampler", "run_zeroth_order"]
@@ -50,13 +53,13 @@ Scored = tuple[float, dict]
 class GradientProblem(Protocol):
     def temperatures(self, k: int, fraction: float | None) -> Any: ...
 
-    def value_and_grad(self, theta, temperatures) -> tuple[Any, Any]: ...
+    def value_and_grad(self, theta: Any, temperatures: Any) -> tuple[Any, Any]: ...
 
-    def score(self, theta) -> Scored: ...
+    def score(self, theta: Any) -> Scored: ...
 
 
 class ZerothOrderProblem(Protocol):
-    def score(self, theta) -> Scored: ...
+    def score(self, theta: Any) -> Scored: ...
 
 
 class SearchState(NamedTuple):
@@ -80,7 +83,7 @@ class SearchState(NamedTuple):
                 "history": self.history, "best": self.best}
 
     @classmethod
-    def from_checkpoint(cls, data: dict, optimizer, dtype) -> SearchState:
+    def from_checkpoint(cls, data: dict, optimizer: optax.GradientTransformation, dtype: Any) -> SearchState:
         """The state of a (validated) checkpoint; the optimiser's state takes the structure of
         ``optimizer.init(theta)``.  A state that does not fit is a one-line :class:`InputError`."""
         try:
@@ -140,11 +143,13 @@ def _gradient_step(problem, optimizer, state: SearchState, k, fraction, score_be
     return Step(k + 1, theta, value, temps, scored, idx, state.wall_s, wall), opt_state, best
 
 
-def run_gradient(problem: GradientProblem, optimizer, state: SearchState, *, steps: int | None = None,
-                 budget_s: float | None = None, stop_after: int | None = None,
+def run_gradient(problem: GradientProblem, optimizer: optax.GradientTransformation, state: SearchState, *,
+                 steps: int | None = None, budget_s: float | None = None, stop_after: int | None = None,
                  should_stop: Callable[[], bool] | None = None, score_every: int = 1, score_before: bool = False,
-                 record: Callable[[Step], dict] | None = None, hyperparams=None, checkpoint=None,
-                 checkpoint_every: int = 1, progress: Callable[[Step], None] | None = None):
+                 record: Callable[[Step], dict] | None = None,
+                 hyperparams: Callable[[int, float | None], dict] | None = None,
+                 checkpoint: Callable[[SearchState], None] | None = None, checkpoint_every: int = 1,
+                 progress: Callable[[Step], None] | None = None) -> tuple[SearchState, str]:
     """Gradient ascent with ``optimizer`` (an optax transformation) from ``state``; returns ``(state,
     stopped_by)``, ``stopped_by`` one of ``"steps"``, ``"budget_s"``, ``"stop_after"``, ``"stopped"``.
 
@@ -210,7 +215,7 @@ class Sampler(Protocol):
 
     def ask(self) -> np.ndarray: ...
 
-    def tell(self, candidates, scores) -> None: ...
+    def tell(self, candidates: np.ndarray, scores: ArrayLike) -> None: ...
 
 
 class RandomSampler:
@@ -223,7 +228,7 @@ class RandomSampler:
     def ask(self) -> np.ndarray:
         return self._rng.uniform(-np.pi / 2, np.pi / 2, size=(self.popsize, 4))
 
-    def tell(self, candidates, scores) -> None:
+    def tell(self, candidates: np.ndarray, scores: ArrayLike) -> None:
         pass
 
 
@@ -239,7 +244,7 @@ class CMASampler:
     def ask(self) -> np.ndarray:
         return np.asarray(self._es.ask())
 
-    def tell(self, candidates, scores) -> None:
+    def tell(self, candidates: np.ndarray, scores: ArrayLike) -> None:
         self._es.tell(list(candidates), [-v for v in scores])
 
 
@@ -258,7 +263,8 @@ class ZerothState(NamedTuple):
     history: list
 
     @classmethod
-    def start(cls, theta0, scored: Scored, wall_s: float) -> ZerothState:
+    def start(cls, theta0: ArrayLike, scored: Scored, wall_s: float) -> ZerothState:
+
         return cls(np.asarray(theta0), scored[0], scored[1], 1, 0, wall_s, scored[0], [])
 
 
@@ -266,8 +272,9 @@ def run_zeroth_order(problem: ZerothOrderProblem, sampler: Sampler, state: Zerot
                      evaluations: int | None = None, budget_s: float | None = None, record_every: int = 1,
                      record: Callable[[ZerothState], dict] | None = None,
                      progress: Callable[[ZerothState], None] | None = None,
-                     should_stop: Callable[[], bool] | None = None):
-    """Whole generations of ``sampler`` scored by ``problem.score``; returns ``(state, stopped_by)``.
+                     should_stop: Callable[[], bool] | None = None) -> tuple[ZerothState, str]:
+    """Whole generations
+ of ``sampler`` scored by ``problem.score``; returns ``(state, stopped_by)``.
 
     Stops before a generation that would take the count past ``evaluations`` (``"evaluations"``) or once
     the generations' timed seconds reach ``budget_s`` (``"budget_s"``; the start's evaluation, which
