@@ -33,6 +33,8 @@ call per element, which dominated the cost of the batched RK4 kernel.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -40,6 +42,9 @@ import numpy as np
 from . import _checks
 from .furuta import FurutaConstants, furuta_accelerations, furuta_constants
 from .params import Params
+
+if TYPE_CHECKING:
+    from jax.typing import ArrayLike
 
 __all__ = [
     "dynamics",
@@ -49,7 +54,7 @@ __all__ = [
 ]
 
 
-def dynamics(x, u, params: Params):
+def dynamics(x: ArrayLike, u: ArrayLike, params: Params) -> jax.Array:
     """``f(x, u)`` of eqs. (4)-(5): the time derivative of the state.
 
     Args:
@@ -80,7 +85,7 @@ def dynamics(x, u, params: Params):
     return jnp.stack([x3, x4, x3dot, x4dot])
 
 
-def model_constants(params: Params):
+def model_constants(params: Params) -> tuple | FurutaConstants:
     """The parameter products of the plant's model, computed once per call (outside any time loop).
 
     The plant seam: the static ``params.model`` chooses the model here, and :func:`accelerations`
@@ -102,7 +107,8 @@ def model_constants(params: Params):
     )
 
 
-def accelerations(x1, x2, x3, x4, u, consts):
+def accelerations(x1: ArrayLike, x2: ArrayLike, x3: ArrayLike, x4: ArrayLike, u: ArrayLike,
+                  consts: Any) -> tuple[jax.Array, jax.Array]:
     """``(dx3/dt, dx4/dt)`` of eq. (5) from the state components (scalars or same-shape arrays).
 
     ``consts`` is :func:`model_constants`.  This is the body of :func:`dynamics`, written on
@@ -158,7 +164,8 @@ def _horner(z, coeffs):
 
 
 @jax.custom_jvp
-def sincos(x):
+def sincos(x: ArrayLike) -> tuple[jax.Array, jax.Array]:
+
     """``(sin x, cos x)`` elementwise, vectorisable (see the module docstring); NaN for inf/NaN.
 
     Float64 inputs use the double-precision polynomials, everything else is computed in float32 and
