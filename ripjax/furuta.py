@@ -23,9 +23,15 @@ dispatches here for the full model.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax.numpy as jnp
+
+if TYPE_CHECKING:
+    import jax
+    from jax.typing import ArrayLike
+
+    from .params import Params
 
 __all__ = ["COULOMB_EPS", "FurutaConstants", "furuta_constants", "furuta_accelerations", "deadband",
            "smooth_sign"]
@@ -56,7 +62,7 @@ class FurutaConstants(NamedTuple):
     friction: bool = True  # static: False when the Coulomb torques and the dead-band are known to be 0
 
 
-def furuta_constants(params, b2=None) -> FurutaConstants:
+def furuta_constants(params: Params, b2: float | None = None) -> FurutaConstants:
     """:class:`FurutaConstants` of a :class:`~ripjax.Params` whose model is ``"furuta"`` or
     ``"furuta_point_mass"``; ``b2`` overrides the lean inertia (``b2=0`` gives the paper's eqs. 4-8).
     ``friction`` is ``False`` when ``params.has_coulomb_or_deadband()`` says the
@@ -72,18 +78,19 @@ def furuta_constants(params, b2=None) -> FurutaConstants:
                            b2 * b + a * a, params.has_coulomb_or_deadband())
 
 
-def smooth_sign(v, eps=COULOMB_EPS):
+def smooth_sign(v: ArrayLike, eps: float = COULOMB_EPS) -> jax.Array:
     """``v / sqrt(v^2 + eps^2)``: the sign for ``|v| >> eps``, smooth through 0."""
     return v * jnp.reciprocal(jnp.sqrt(v * v + eps * eps))
 
 
-def deadband(u, width):
+def deadband(u: ArrayLike, width: ArrayLike) -> jax.Array:
     """``u - clip(u, -width, width)``: no torque below ``width`` volts, the identity for ``width = 0`` (also
     in derivative at ``u = 0``, so the linearisation's ``B`` is ``Km`` times the paper's)."""
     return jnp.where(jnp.abs(u) >= width, u - width * jnp.sign(u), jnp.zeros_like(u))
 
 
-def furuta_accelerations(x1, s, co, x3, x4, u, k: FurutaConstants):
+def furuta_accelerations(x1: ArrayLike, s: ArrayLike, co: ArrayLike, x3: ArrayLike, x4: ArrayLike, u: ArrayLike,
+                         k: FurutaConstants) -> tuple[jax.Array, jax.Array]:
     """``(dx3/dt, dx4/dt)`` of the full model from the state components, ``s = sin x2``, ``co = cos x2``.
 
     Written for few operations (it is the inner loop): ``det = (c b - a^2) + (b2 b + a^2) s^2`` (with
@@ -100,7 +107,8 @@ def furuta_accelerations(x1, s, co, x3, x4, u, k: FurutaConstants):
     return (k.b * rhs1 + aco * rhs2) * inv_det, ((k.c + k.b2 * s2) * rhs2 + aco * rhs1) * inv_det
 
 
-def energy(x, params):
+def energy(x: ArrayLike, params: Params) -> jax.Array:
+
     """Kinetic + potential energy (J) of the full model, with the arm spring ``Kf x1^2 / 2`` (NumPy or JAX)."""
     k = furuta_constants(params)
     x1, x2, x3, x4 = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
