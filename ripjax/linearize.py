@@ -12,6 +12,8 @@ concrete plants).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -19,6 +21,9 @@ import numpy as np
 from .errors import InputError
 from .model import dynamics
 from .params import PAPER_PARAMS, Params
+
+if TYPE_CHECKING:
+    from jax.typing import ArrayLike
 
 __all__ = [
     "linearize",
@@ -30,13 +35,14 @@ __all__ = [
 ]
 
 
-def output(x, u):
+def output(x: ArrayLike, u: ArrayLike) -> jax.Array:
     """``h(x, u) = [x1, x2]``: the measured arm and pendulum angles (eq. 9)."""
     del u
     return x[:2]
 
 
-def linearize(params: Params = PAPER_PARAMS, x_eq=None, u_eq=0.0):
+def linearize(params: Params = PAPER_PARAMS, x_eq: ArrayLike | None = None,
+              u_eq: float = 0.0) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """The state-space matrices of eqs. (13)-(16).
 
     Args:
@@ -67,7 +73,7 @@ def linearize(params: Params = PAPER_PARAMS, x_eq=None, u_eq=0.0):
     return A, B, C, D
 
 
-def linearize_float64(params: Params = PAPER_PARAMS):
+def linearize_float64(params: Params = PAPER_PARAMS) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(A, B, C, D)`` of eqs. (13)-(16) at the upright origin as NumPy float64, for concrete ``params``.
 
     The Jacobian of :func:`ripjax.dynamics` at ``x = 0, u = 0`` in closed form: with ``sin x2 ~ x2``,
@@ -104,7 +110,7 @@ def linearize_float64(params: Params = PAPER_PARAMS):
     return AB[:, :4].copy(), AB[:, 4:].copy(), C, np.zeros((2, 1))
 
 
-def controllability_matrix(A, B):
+def controllability_matrix(A: ArrayLike, B: ArrayLike) -> jax.Array:
     """``M = [B, AB, A^2 B, A^3 B]`` (n x n for a single input), as in the paper's rank test."""
     A = jnp.asarray(A)
     B = jnp.asarray(B).reshape(A.shape[0], -1)
@@ -114,13 +120,14 @@ def controllability_matrix(A, B):
     return jnp.concatenate(cols, axis=1)
 
 
-def controllability_rank(A, B, rtol=None) -> int:
+def controllability_rank(A: ArrayLike, B: ArrayLike, rtol: float | None = None) -> int:
     """Numerical rank of the controllability matrix (``numpy.linalg.matrix_rank``, float64)."""
     M = np.asarray(controllability_matrix(A, B), dtype=np.float64)
     return int(np.linalg.matrix_rank(M, tol=None if rtol is None else rtol * np.abs(M).max()))
 
 
-def open_loop_poles(params: Params = PAPER_PARAMS):
+def open_loop_poles(params: Params = PAPER_PARAMS) -> np.ndarray:
+
     """Eigenvalues of ``A`` (the paper prints -9.4328, 8.9784, -0.3069 +/- 3.3250i)."""
     A, _, _, _ = linearize(params)
     return np.linalg.eigvals(np.asarray(A, dtype=np.float64))
