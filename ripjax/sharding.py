@@ -21,12 +21,17 @@ with copies of its last row and trimmed afterwards.
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+    from pathlib import Path
 
 __all__ = [
     "batch_sharding",
@@ -59,7 +64,7 @@ loops, 12,905 per device, 271 loops/s; 25,824 loops, 12,912 per device, 3,784 lo
 AXIS = "batch"
 
 
-def batch_sharding(devices=None) -> NamedSharding:
+def batch_sharding(devices: Sequence[jax.Device] | None = None) -> NamedSharding:
     """A sharding that splits axis 0 over ``devices`` (all devices by default)."""
     devices = jax.devices() if devices is None else list(devices)
     mesh = Mesh(np.asarray(devices), (AXIS,))
@@ -93,7 +98,8 @@ def padded_rows(N: int, n_dev: int, chunk_per_device: int | None = None) -> int:
     return n_dev * size
 
 
-def shard_batch(x, devices=None, rows: int | None = None):
+def shard_batch(x: jax.typing.ArrayLike, devices: Sequence[jax.Device] | None = None,
+                rows: int | None = None) -> tuple[jax.Array, int]:
     """Pad ``x`` (N, ...) to ``rows`` (default :func:`padded_rows`) and place it sharded over axis 0 of
     the devices.
 
@@ -120,13 +126,13 @@ def _gather_leaf(y, N):
     return jnp.asarray(y)[:N]
 
 
-def gather(y, N):
+def gather(y: Any, N: int) -> Any:
     """Bring a (possibly multi-host) sharded result (an array or a PyTree of arrays with leading axis
     of the padded batch) back and trim the padding to length N."""
     return jax.tree_util.tree_map(lambda leaf: _gather_leaf(leaf, N), y)
 
 
-def default_chunk(devices, N: int) -> int | None:
+def default_chunk(devices: Sequence[jax.Device], N: int) -> int | None:
     """The default ``chunk_per_device`` of :func:`map_sharded`: the cache-sized cap on CPU, none
     (``None``) else."""
     return CHUNK_PER_DEVICE if devices[0].platform == "cpu" else None
@@ -146,7 +152,9 @@ def chunk_rows(N: int, n_dev: int, chunk_per_device: int | None = CHUNK_PER_DEVI
     return padded_rows(-(-int(N) // n_chunks), n_dev, chunk), n_chunks
 
 
-def map_sharded(fn, x, *, chunk_per_device: int | None = None, devices=None):
+def map_sharded(fn: Callable, x: jax.typing.ArrayLike, *, chunk_per_device: int | None = None,
+                devices: Sequence[jax.Device] | None = None) -> Any:
+
     """``fn`` over the rows of ``x`` (N, ...), sharded over the devices, in chunks of equal size.
 
     ``fn`` maps a sharded batch (n, ...) to a result with leading axis n (a jitted kernel; an array or
@@ -219,7 +227,8 @@ def use_all_cpu_cores(n: int | None = None, *, multi_output_fusion: bool = True)
     return n
 
 
-def compile_cache_dir():
+def compile_cache_dir() -> Path:
+
     """Where entry points keep compiled kernels between runs: ``$RIPJAX_CACHE_DIR`` (``off`` for none),
     else ``$XDG_CACHE_HOME/ripjax/jax`` or ``~/.cache/ripjax/jax``."""
     from pathlib import Path
