@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -21,16 +21,22 @@ from ..model import model_constants
 from ..params import PAPER_PARAMS, Params
 from .profile import DEFAULT_RIG, RigProfile
 
+if TYPE_CHECKING:
+    from jax.typing import ArrayLike
+
+    from ..closed_loop import ClosedLoop, Reduction
+
 __all__ = ["quantise", "rig_rollout", "rig_constants", "rig_verdicts", "rig_simulate", "rig_trace", "RigTrace",
            "is_batched"]
 
-def quantise(x, q):
+def quantise(x: ArrayLike, q: ArrayLike) -> jax.Array:
     """``q round(x / q)`` in value, the identity in derivative (straight-through estimate)."""
     return x + jax.lax.stop_gradient(q * jnp.round(x / q) - x)
 
 
-def rig_rollout(loop, rig, x0, n_samples: int, n_sub: int, delay: bool, store: bool = False,
-                freeze_angle=FREEZE_ANGLE, reduction=None, trace: bool = False):
+def rig_rollout(loop: ClosedLoop, rig: tuple[jax.Array, jax.Array, jax.Array], x0: jax.Array, n_samples: int,
+                n_sub: int, delay: bool, store: bool = False, freeze_angle: float = FREEZE_ANGLE,
+                reduction: Reduction | None = None, trace: bool = False) -> Any:
     """One run of the sampled loop from ``x0`` (4,) for ``n_samples`` samples of ``n_sub`` RK4 steps.
 
     The rig is the closed loop of :mod:`ripjax.closed_loop` with a controller stage in front of the plant:
@@ -113,7 +119,7 @@ def _rig_batch(loop, rig, x0, plants, n_samples, n_sub, delay, batched):
     return jax.vmap(one_state)(x0)
 
 
-def rig_constants(rig: RigProfile, dtype):
+def rig_constants(rig: RigProfile, dtype: Any) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``(Ts, q, a)`` of ``rig`` as arrays of ``dtype``: the controller stage's numbers that
     :func:`rig_rollout` takes (sample time, encoder step, rate-filter coefficient)."""
     return (jnp.asarray(rig.Ts, dtype), jnp.asarray(rig.q, dtype), jnp.asarray(rig.a, dtype))
@@ -140,8 +146,9 @@ def _prepare(K, x0, rig, params, t_final, dt, x_ref):
     return loop, plants, x0, n_steps, n_sub, batched
 
 
-def rig_verdicts(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3,
-                 x_ref=None, settle: SettleTolerance = DEFAULT_SETTLE, arm_limit=None) -> Verdicts:
+def rig_verdicts(K: ArrayLike, x0: ArrayLike, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER_PARAMS,
+                 t_final: float = 5.0, dt: float = 1e-3, x_ref: ArrayLike | None = None,
+                 settle: SettleTolerance = DEFAULT_SETTLE, arm_limit: float | None = None) -> Verdicts:
     """:func:`ripjax.metrics.verdicts` of the sampled rig loop (see the module docstring).
 
     ``params``: one plant (Table 1 by default), or a batch from :func:`~ripjax.rig.sample_plants` (leaves of shape
@@ -174,8 +181,9 @@ def _rig_traj(loop, rig, x0, n_samples, n_sub, delay):
                                            freeze_angle=jnp.inf))(x0)
 
 
-def rig_simulate(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3,
-                 x_ref=None):
+def rig_simulate(K: ArrayLike, x0: ArrayLike, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER_PARAMS,
+                 t_final: float = 5.0, dt: float = 1e-3,
+                 x_ref: ArrayLike | None = None) -> tuple[jax.Array, jax.Array]:
     """The rig trajectory of one plant: ``(t (T,), x (N, T, 4))`` with ``T = t_final/dt + 1`` (every RK4
     step; integrated on after a fall, as :func:`ripjax.simulate`)."""
     if is_batched(params):
@@ -222,8 +230,9 @@ def _rig_trace_batch(loop, rig, x0, n_samples, n_sub, delay):
                                            freeze_angle=jnp.inf, trace=True))(x0)
 
 
-def rig_trace(K, x0, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER_PARAMS, t_final=5.0, dt=1e-3,
-              x_ref=None) -> RigTrace:
+def rig_trace(K: ArrayLike, x0: ArrayLike, *, rig: RigProfile = DEFAULT_RIG, params: Params = PAPER_PARAMS,
+              t_final: float = 5.0, dt: float = 1e-3, x_ref: ArrayLike | None = None) -> RigTrace:
+
     """The rig loop of one plant with what its controller saw and did at every sample: a :class:`RigTrace`
     (NumPy arrays).  Its ``x`` and ``t`` are those of :func:`rig_simulate`; the per-sample ``theta``,
     ``v``, ``u_command`` and ``u`` follow the equations of the module docstring."""
