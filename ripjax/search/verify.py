@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import jax.numpy as jnp
 import numpy as np
@@ -20,11 +21,17 @@ from ..metrics import DEFAULT_SETTLE, FAIL_ANGLE, SettleTolerance, verdicts
 from ..params import PAPER_PARAMS
 from .problem import DEFAULT_REGION, sobol_states
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..params import Params
+    from ..states import RegionBox
+
 __all__ = ["numpy_dynamics", "numpy_furuta_dynamics", "numpy_rk4_outcomes", "reference_run", "boundary_states",
            "reference_verdict", "verify_boundary"]
 
 
-def numpy_furuta_dynamics(x, u, p, exact_sign: bool = True):
+def numpy_furuta_dynamics(x: ArrayLike, u: ArrayLike, p: Params, exact_sign: bool = True) -> np.ndarray:
     """``f(x, u)`` of the full model (docs/furuta.md), written separately from :mod:`ripjax.furuta`: the generic
     Euler-Lagrange form ``M(q) q'' + x4 M'(q) q' - [0, q'^T M'(q) q' / 2] + dV/dq = Q`` with ``M' = dM/dx2``,
     solved by ``numpy.linalg.solve``; the Coulomb torques use the exact sign (``exact_sign``) or the
@@ -58,7 +65,7 @@ def numpy_furuta_dynamics(x, u, p, exact_sign: bool = True):
     return np.concatenate([x[..., 2:4], acc], axis=-1)
 
 
-def numpy_dynamics(x, u, p=PAPER_PARAMS):
+def numpy_dynamics(x: ArrayLike, u: ArrayLike, p: Params = PAPER_PARAMS) -> np.ndarray:
     """``f(x, u)`` of eqs. (4)-(8), as the Fig. 3 s-function computes it (the full model:
     :func:`numpy_furuta_dynamics`)."""
     if p.model != "paper":
@@ -76,7 +83,8 @@ RUNAWAY = 1e4
 tolerances would otherwise spend minutes following it to ripjax's blow-up bound of 1e6."""
 
 
-def reference_run(K, x0, t_final=5.0, u_max=None, n_eval=5001, p=PAPER_PARAMS, rtol=1e-12):
+def reference_run(K: ArrayLike, x0: ArrayLike, t_final: float = 5.0, u_max: float | None = None, n_eval: int = 5001,
+                  p: Params = PAPER_PARAMS, rtol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """DOP853 at ``rtol = atol`` of the closed loop ``u = -K x``; returns ``(t, x)`` on ``n_eval`` points.
 
     The integration stops once the pendulum passes ``|x2| = pi`` (it fell): what follows is a spinning
@@ -116,8 +124,9 @@ def _ok(K, X, u_max, criterion, t_final, params=PAPER_PARAMS):
     return (v.held if criterion == "held" else v.caught), v
 
 
-def boundary_states(K, u_max, n: int, *, pool: int = 4096, region=DEFAULT_REGION, seed: int = 2,
-                    criterion: str = "held", t_final: float = 5.0, params=PAPER_PARAMS):
+def boundary_states(K: ArrayLike, u_max: float | None, n: int, *, pool: int = 4096,
+                    region: RegionBox = DEFAULT_REGION, seed: int = 2, criterion: str = "held",
+                    t_final: float = 5.0, params: Params = PAPER_PARAMS) -> tuple[np.ndarray, np.ndarray]:
     """``n`` states of a Sobol pool (seed 2) closest to a start of the other verdict (scaled to the box),
     for ``criterion`` "held" or "caught".  Returns ``(states, ok)`` with ripjax's verdicts."""
     from scipy.spatial import cKDTree
@@ -136,8 +145,9 @@ def boundary_states(K, u_max, n: int, *, pool: int = 4096, region=DEFAULT_REGION
     return X[idx], ok[idx]
 
 
-def reference_verdict(K, x0, u_max=None, t_final: float = 5.0, rtol: float = 1e-10,
-                      settle: SettleTolerance = DEFAULT_SETTLE, params=PAPER_PARAMS) -> dict:
+def reference_verdict(K: ArrayLike, x0: ArrayLike, u_max: float | None = None, t_final: float = 5.0,
+                      rtol: float = 1e-10, settle: SettleTolerance = DEFAULT_SETTLE,
+                      params: Params = PAPER_PARAMS) -> dict:
     """Held and caught by the independent numpy model and scipy's DOP853, with the definitions of
     :mod:`ripjax.metrics` applied to the reference trajectory: ``{"held", "caught", "mp", "x_final"}``."""
     _, x = reference_run(K, x0, t_final=t_final, u_max=u_max, n_eval=501, rtol=rtol, p=params)
@@ -148,8 +158,8 @@ def reference_verdict(K, x0, u_max=None, t_final: float = 5.0, rtol: float = 1e-
     return {"held": bool(held), "caught": bool(held and settled), "mp": mp, "x_final": xf.tolist()}
 
 
-def verify_boundary(K, u_max, n: int = 40, *, criterion: str = "held", t_final: float = 5.0,
-                    params=PAPER_PARAMS) -> dict:
+def verify_boundary(K: ArrayLike, u_max: float | None, n: int = 40, *, criterion: str = "held",
+                    t_final: float = 5.0, params: Params = PAPER_PARAMS) -> dict:
     """ripjax's verdicts (in JAX's current precision) of the ``n`` states nearest the held (or caught)
     boundary against the DOP853 reference at 1e-10."""
     if criterion not in ("held", "caught"):
@@ -164,7 +174,8 @@ def verify_boundary(K, u_max, n: int = 40, *, criterion: str = "held", t_final: 
             "precision": "float64" if jnp.asarray(1.0).dtype == jnp.float64 else "float32", "cases": cases}
 
 
-def numpy_rk4_outcomes(K, X, p=PAPER_PARAMS, u_max=None, t_final: float = 5.0, dt: float = 1e-3,
+def numpy_rk4_outcomes(K: ArrayLike, X: ArrayLike, p: Params = PAPER_PARAMS, u_max: float | None = None,
+                       t_final: float = 5.0, dt: float = 1e-3,
                        exact_sign: bool = True, settle: SettleTolerance = DEFAULT_SETTLE) -> dict:
     """Held and caught of the starts ``X`` (N, 4) by an independent NumPy closed loop: classic RK4 at ``dt`` on
     :func:`numpy_dynamics` (the full model: :func:`numpy_furuta_dynamics` with the exact sign when
