@@ -12,6 +12,7 @@ nominal and ``drop = caught(nominal) - min(low, high)``.  Also ``ripjax.rig_meas
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,11 +23,15 @@ from ..rig.loop import is_batched, rig_verdicts
 from ..rig.profile import DEFAULT_RIG, RigProfile, sample_plants, tolerant_fields
 from ..states import sobol_states
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
 __all__ = ["rig_measures", "rig_sensitivity"]
 
 
-def rig_measures(K, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0, n_states: int = 4096, x0=None,
-                 t_final=5.0, dt=1e-3, settle: SettleTolerance = DEFAULT_SETTLE, params: Params = PAPER_PARAMS) -> dict:
+def rig_measures(K: ArrayLike, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0, n_states: int = 4096,
+                 x0: ArrayLike | None = None, t_final: float = 5.0, dt: float = 1e-3,
+                 settle: SettleTolerance = DEFAULT_SETTLE, params: Params = PAPER_PARAMS) -> dict:
     """Robust measures of ``K`` (designed on the nominal plant): the caught fraction on the rig over ``M``
     plants drawn within ``rig.tolerance`` (``seed``): mean, worst plant, 10 % quantile over plants; the
     nominal plant on the rig; and the ideal continuous loop (nominal plant, ``u_max`` of the rig) for
@@ -56,8 +61,10 @@ def rig_measures(K, rig: RigProfile = DEFAULT_RIG, *, M: int = 16, seed: int = 0
     }
 
 
-def rig_sensitivity(K, rig: RigProfile = DEFAULT_RIG, *, n_states: int = 4096, x0=None, t_final=5.0, dt=1e-3,
-                    params: Params = PAPER_PARAMS, settle: SettleTolerance = DEFAULT_SETTLE) -> dict:
+def rig_sensitivity(K: ArrayLike, rig: RigProfile = DEFAULT_RIG, *, n_states: int = 4096, x0: ArrayLike | None = None,
+                    t_final: float = 5.0, dt: float = 1e-3, params: Params = PAPER_PARAMS,
+                    settle: SettleTolerance = DEFAULT_SETTLE) -> dict:
+
     """Which tolerance matters: the caught fraction on the rig with one parameter at a time at either end
     of its tolerance (``(1 - tol)`` and ``(1 + tol)`` times nominal, every other parameter nominal).
 
