@@ -11,12 +11,17 @@ for the caught starts the peak voltage, the arm travel and the 2 % settling time
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from .._checks import positive_float
 from ..metrics import DEFAULT_SETTLE, SettleTolerance, axis_grid, reach_from_mask, verdicts
 from ..params import PAPER_PARAMS, Params
 from ..states import DEFAULT_REGION, RegionBox, sobol_states
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ["RegionBox", "DEFAULT_REGION", "sobol_states", "measures", "axis_reaches", "format_reach"]
 
@@ -35,7 +40,7 @@ def _reaches(d, held, caught) -> dict:
     return {name: reach_from_mask(ok[:n], ok[n:], d) for name, ok in (("held", held), ("caught", caught))}
 
 
-def axis_reaches(K, axis: str, d_max: float, *, resolution: float = 1e-3, **kw) -> dict:
+def axis_reaches(K: ArrayLike, axis: str, d_max: float, *, resolution: float = 1e-3, **kw: Any) -> dict:
     """Reach along ``axis`` for both criteria from one batch of runs: ``{"held": d, "caught": d}``.
 
     ``d`` is the largest ``d`` with every start ``+/- d' e_axis``, ``d' <= d``, held (or caught) on a grid
@@ -48,19 +53,20 @@ def axis_reaches(K, axis: str, d_max: float, *, resolution: float = 1e-3, **kw) 
 
 
 def measures(
-    K,
+    K: ArrayLike,
     *,
-    u_max=None,
+    u_max: float | None = None,
     params: Params = PAPER_PARAMS,
-    states=None,
+    states: ArrayLike | None = None,
     n_validation: int = 2**14,
     region: RegionBox = DEFAULT_REGION,
     t_final: float = 5.0,
     dt: float = 1e-3,
     reach_resolution: float = 1e-3,
     settle: SettleTolerance = DEFAULT_SETTLE,
-    arm_limit=None,
+    arm_limit: float | None = None,
 ) -> dict:
+
     """The measures of a gain ``K`` on the validation set (see the module docstring).
 
     Returns a dict: ``held`` and ``caught`` (fractions of the validation states; ``fraction`` is
