@@ -9,12 +9,16 @@ import math
 import numbers
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .. import _checks
 from ..errors import InputError
 from ..params import FURUTA_KEYS, PAPER_PARAMS, Params, model_keys
+
+if TYPE_CHECKING:
+    import os
 
 __all__ = ["RigProfile", "DEFAULT_RIG", "load_rig", "sample_plants", "check_rig", "RIG_LIMITS", "TOLERANT_FIELDS",
            "RIGS_DIR", "rig_names", "tolerant_fields"]
@@ -204,7 +208,7 @@ class RigProfile:
         wT = self.omega_c * self.Ts
         return wT / (1.0 + wT)
 
-    def substeps(self, dt) -> int:
+    def substeps(self, dt: float) -> int:
         """``Ts / dt`` RK4 steps per sample; ``dt`` must divide ``Ts``."""
         dt = _checks.positive_float("dt", dt)
         ratio = self.Ts / dt
@@ -213,7 +217,7 @@ class RigProfile:
             raise InputError(f"rig Ts must be a whole multiple of dt, got Ts/dt = {ratio:.6g} (Ts={self.Ts}, dt={dt})")
         return n
 
-    def replace(self, **changes) -> RigProfile:
+    def replace(self, **changes: Any) -> RigProfile:
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
             raise InputError(f"unknown rig key(s) {sorted(unknown)}; expected some of {_KEYS}")
@@ -249,7 +253,7 @@ MAX_RIG_FILE_BYTES = 1 << 20
 """The largest rig profile file read (1 MiB)."""
 
 
-def load_rig(path) -> RigProfile:
+def load_rig(path: str | os.PathLike[str]) -> RigProfile:
     """A :class:`RigProfile` from a TOML file (any of its keys; the rest default), or a shipped profile by name
     (:func:`rig_names`); one-line InputError."""
     p = Path(path)
@@ -282,7 +286,9 @@ def load_rig(path) -> RigProfile:
         raise InputError(f"rig profile {p}: {exc}") from None
 
 
-def sample_plants(M: int, tolerance=DEFAULT_RIG.tolerance, seed: int = 0, nominal: Params = PAPER_PARAMS) -> Params:
+def sample_plants(M: int, tolerance: float | dict = DEFAULT_RIG.tolerance, seed: int = 0,
+                  nominal: Params = PAPER_PARAMS) -> Params:
+
     """``M`` plants, each parameter of ``nominal``'s model but ``g`` independently uniform in
     ``nominal * [1 - tol, 1 + tol]``: a batched :class:`Params` (same model) whose leaves have shape (M,)
     (float64 NumPy), reproducible by ``seed``.  ``tolerance``: one fraction for all, or a mapping
