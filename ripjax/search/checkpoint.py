@@ -16,8 +16,12 @@ import math
 import os
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 __all__ = ["write_json_atomic", "read_checkpoint", "seal", "validate_checkpoint", "checksum", "MAX_CHECKPOINT_BYTES",
            "MAX_LEAF"]
@@ -30,7 +34,7 @@ MAX_LEAF = 1e30
 float32, so a resumed run never turns one into inf."""
 
 
-def write_json_atomic(path, data: dict) -> None:
+def write_json_atomic(path: str | os.PathLike[str], data: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
@@ -49,7 +53,7 @@ def write_json_atomic(path, data: dict) -> None:
         raise
 
 
-def read_checkpoint(path, required=("settings", "state")) -> dict:
+def read_checkpoint(path: str | os.PathLike[str], required: Sequence[str] = ("settings", "state")) -> dict:
     """Load a checkpoint, with a one-line InputError if it is missing keys, truncated or not JSON."""
     path = Path(path)
     if os.path.lexists(path) and not path.is_file():
@@ -116,7 +120,8 @@ def _show(v) -> str:
     return quoted(v, 60)
 
 
-def validate_checkpoint(data: dict, path, *, n_steps: int) -> None:
+def validate_checkpoint(data: dict, path: str | os.PathLike[str], *, n_steps: int) -> None:
+
     """Refuse (one-line :class:`InputError`) a checkpoint whose checksum or schema is wrong.
 
     Checked: the checksum; ``step`` a whole number in ``[0, n_steps]``; ``wall_s`` finite and >= 0;
