@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -27,6 +28,9 @@ from ..poles import format_poles, parse_poles
 from .problem import DEFAULT_REGION, RegionBox
 from .space import DEFAULT_BOX, DesignBox, poles_to_theta
 from .surrogate import SurrogateConfig
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 __all__ = ["SearchSettings", "INITS", "OBJECTIVES", "MAX_LR", "random_thetas", "normalise_init", "initial_theta"]
 
@@ -114,7 +118,7 @@ class SearchSettings:
     def fingerprint(self) -> str:
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
 
-    def schedule(self, k: int):
+    def schedule(self, k: int) -> tuple[float, float, float]:
         """``(tau, width, softness)`` at step ``k``: geometric from start to end over the run."""
         f = k / max(1, self.steps - 1)
         tau = self.tau_start * (self.tau_end / self.tau_start) ** f
@@ -128,7 +132,7 @@ def random_thetas(seed: int, n: int) -> np.ndarray:
     return np.random.default_rng(seed).uniform(-np.pi / 2, np.pi / 2, size=(n, 4))
 
 
-def normalise_init(init, box: DesignBox = DEFAULT_BOX) -> str:
+def normalise_init(init: str, box: DesignBox = DEFAULT_BOX) -> str:
     """``init`` as stored in the settings: ``"C1"``, ``"C2"``, ``"random"`` (any case), or a pole string
     (anything :func:`ripjax.parse_poles` reads) whose poles all lie in ``box``; refused otherwise."""
     if not isinstance(init, str):
@@ -147,7 +151,10 @@ def normalise_init(init, box: DesignBox = DEFAULT_BOX) -> str:
     return format_poles(poles)
 
 
-def initial_theta(init: str, seed: int, box: DesignBox = DEFAULT_BOX, score=None, n_draws: int = 16) -> np.ndarray:
+def initial_theta(init: str, seed: int, box: DesignBox = DEFAULT_BOX,
+                  score: Callable[[np.ndarray], float] | None = None, n_draws: int = 16) -> np.ndarray:
+
+
     """``theta`` of C1, C2 or a pole string (exact), or a seeded random start.
 
     For ``"random"``: most of the box holds fast poles whose loops fail from almost every start, where
