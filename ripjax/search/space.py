@@ -25,9 +25,14 @@ a bound on speed the search drives poles towards -infinity and 0, which is not a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import jax.numpy as jnp
 import numpy as np
+
+if TYPE_CHECKING:
+    import jax
+    from numpy.typing import ArrayLike
 
 __all__ = ["DesignBox", "DEFAULT_BOX", "theta_to_poles", "theta_to_coefficients", "poles_to_theta", "N_THETA"]
 
@@ -53,7 +58,7 @@ class DesignBox:
         if not self.im_max >= 0:
             raise ValueError(f"design box needs im_max >= 0, got {self.im_max}")
 
-    def contains(self, poles, tol: float = 1e-9) -> bool:
+    def contains(self, poles: ArrayLike, tol: float = 1e-9) -> bool:
         p = np.asarray(poles, dtype=complex)
         return bool(
             np.all(p.real >= self.re_min - tol) and np.all(p.real <= self.re_max + tol)
@@ -85,7 +90,7 @@ def _pairs(theta, box: DesignBox):
     return out
 
 
-def theta_to_coefficients(theta, box: DesignBox = DEFAULT_BOX):
+def theta_to_coefficients(theta: ArrayLike, box: DesignBox = DEFAULT_BOX) -> jax.Array:
     """``[alpha_1..alpha_4]`` of the closed-loop polynomial (real arithmetic only; smooth in theta)."""
     (c1, q1), (c2, q2) = _pairs(theta, box)
     # factor j: s^2 + b_j s + d_j with b_j = -2 c_j, d_j = c_j^2 + q_j |q_j|
@@ -94,7 +99,7 @@ def theta_to_coefficients(theta, box: DesignBox = DEFAULT_BOX):
     return jnp.stack([b1 + b2, d1 + d2 + b1 * b2, b1 * d2 + b2 * d1, d1 * d2], axis=-1)
 
 
-def theta_to_poles(theta, box: DesignBox = DEFAULT_BOX) -> np.ndarray:
+def theta_to_poles(theta: ArrayLike, box: DesignBox = DEFAULT_BOX) -> np.ndarray:
     """The 4 poles (complex, conjugate-closed) for ``theta``: pair 1 then pair 2."""
     poles = []
     for c, q in _pairs(theta, box):
@@ -110,7 +115,8 @@ def _inv_unit(u):
     return float(np.arcsin(np.clip(2.0 * u - 1.0, -1.0, 1.0)))
 
 
-def poles_to_theta(poles, box: DesignBox = DEFAULT_BOX) -> np.ndarray:
+def poles_to_theta(poles: ArrayLike, box: DesignBox = DEFAULT_BOX) -> np.ndarray:
+
     """``theta`` with ``theta_to_poles(theta) == poles`` (as a set); poles must lie in the box.
 
     Complex pairs become pairs with ``q > 0``; the real poles are sorted and paired neighbour with
