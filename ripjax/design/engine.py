@@ -38,8 +38,11 @@ from . import _compute as cp
 
 if TYPE_CHECKING:
     import os
+    from collections.abc import Callable, Hashable, Iterable
 
     from numpy.typing import ArrayLike
+
+    Polylines = list[tuple[np.ndarray, np.ndarray]]
 
 PLANES = {
     "x1x2": (0, 1),
@@ -131,7 +134,7 @@ def pole_warnings(p: ArrayLike, box: cp.DesignBox) -> list[str]:
 # the engine
 
 
-def plane_axes(plane: str, region: cp.RegionBox):
+def plane_axes(plane: str, region: cp.RegionBox) -> tuple[tuple[int, float, float], tuple[int, float, float]]:
     if plane not in PLANES:
         raise InputError(f"unknown plane {plane!r}; choose one of {', '.join(PLANES)}")
     i, j = PLANES[plane]
@@ -151,7 +154,7 @@ def check_grid(n: object) -> int:
     return n
 
 
-def grid_states(plane: str, n: int, region: cp.RegionBox):
+def grid_states(plane: str, n: int, region: cp.RegionBox) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(xs (n,), ys (n,), X (n*n, 4))``: start ``X[j*n + i]`` is ``(xs[i], ys[j])`` in ``plane``."""
     (i, xlo, xhi), (j, ylo, yhi) = plane_axes(plane, region)
     xs, ys = np.linspace(xlo, xhi, n), np.linspace(ylo, yhi, n)
@@ -290,7 +293,7 @@ class Engine:
         return Response(p, K, x0, t, x, u, mp, held, caught, float(np.max(np.abs(np.asarray(u)[until]))),
                         math.inf if settle is None else settle, time.perf_counter() - t0, fell_at)
 
-    def overlay(self, name: str, plane: str, n: int):
+    def overlay(self, name: str, plane: str, n: int) -> Polylines:
         """The held boundary (MP = pi) of the paper's ``C1`` or ``C2`` on this plane and grid: a list of
         polylines ``[(xs, ys), ...]`` (cached)."""
         key = (name, plane, n)
@@ -304,7 +307,7 @@ class Engine:
             self._overlays[key] = lines
         return lines
 
-    def warm_up(self, grids=(41,), plane="x1x2"):
+    def warm_up(self, grids: Iterable[int] = (41,), plane: str = "x1x2") -> None:
         """Compile the kernels (placement, time response, region maps of ``grids``, the numbers)."""
         for n in grids:
             self.evaluate(ripjax.C2, plane, n)
@@ -312,7 +315,7 @@ class Engine:
         self.numbers(ripjax.C2)
 
 
-def mp_contour(xs, ys, z, level):
+def mp_contour(xs: ArrayLike, ys: ArrayLike, z: ArrayLike, level: float) -> Polylines:
     """Polylines of ``z = level`` on the grid ``(xs, ys)`` (``z[j, i]`` at ``(xs[i], ys[j])``)."""
     import contourpy
 
@@ -352,23 +355,25 @@ class Worker:
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
-    def submit(self, key, fn, done, priority: int = 1):
+    def submit(self, key: tuple[Hashable, Hashable], fn: Callable[[], object],
+               done: Callable[[object, BaseException | None], None], priority: int = 1) -> None:
         with self._cv:
             self._jobs.pop(key, None)
             self._jobs[key] = _Job(priority, next(self._seq), key, fn, done)
             self._cv.notify()
 
-    def cancel(self, owner):
+    def cancel(self, owner: Hashable) -> None:
         with self._cv:
             for k in [k for k in self._jobs if k[0] == owner]:
                 del self._jobs[k]
 
-    def pending(self, owner=None) -> int:
+    def pending(self, owner: Hashable | None = None) -> int:
         with self._cv:
             return sum(1 for k in self._jobs if owner is None or k[0] == owner)
 
-    def stop(self):
+    def stop(self) -> None:
         with self._cv:
+
             self._stop = True
             self._jobs.clear()
             self._cv.notify()
