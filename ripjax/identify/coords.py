@@ -27,13 +27,18 @@ for a template value of 0, a scale of the right units), so the optimiser works o
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InputError, quoted
 from ..params import Params, model_keys
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+
+    from numpy.typing import ArrayLike
 
 __all__ = ["RIGID", "Coordinates", "coordinates", "params_of", "raw_values", "combinations", "default_fit_keys"]
 
@@ -67,7 +72,7 @@ def default_fit_keys(template: Params) -> tuple:
     return tuple(k for k in template.keys() if k != "g")
 
 
-def combinations(p) -> dict:
+def combinations(p: Params | Mapping[str, float]) -> dict:
     """``{a, b, c, mgL, Km, Be, Kf, ...}`` of a plant (a :class:`~ripjax.Params` or a mapping of raw values)."""
     get = (lambda k: float(getattr(p, k))) if isinstance(p, Params) else (lambda k: float(p[k]))
     keys = p.keys() if isinstance(p, Params) else tuple(k for k in p if k != "model")
@@ -86,7 +91,7 @@ def _zero_scale(name: str, combos: dict) -> float:
             "u_deadband": 0.1}[name]
 
 
-def coordinates(template: Params, fit_keys=None) -> Coordinates:
+def coordinates(template: Params, fit_keys: Sequence[str] | None = None) -> Coordinates:
     """The :class:`Coordinates` of ``fit_keys`` (raw parameter names; default: :func:`default_fit_keys`).
 
     Raises:
@@ -135,7 +140,7 @@ def _raw(coords: Coordinates, theta, xp):
     return vals
 
 
-def params_of(coords: Coordinates, theta) -> Params:
+def params_of(coords: Coordinates, theta: ArrayLike) -> Params:
     """The plant at the coordinates ``theta`` (traceable: jax.jacfwd goes through it); no value checks."""
     vals = _raw(coords, theta, jnp)
     leaves = [jnp.asarray(vals[k]) for k in model_keys(coords.model)]
@@ -143,13 +148,13 @@ def params_of(coords: Coordinates, theta) -> Params:
     return Params.tree_unflatten(aux, leaves)
 
 
-def raw_values(coords: Coordinates, theta) -> dict:
+def raw_values(coords: Coordinates, theta: ArrayLike) -> dict:
     """The raw parameters (floats) at concrete coordinates ``theta``, in the model's key order."""
     vals = _raw(coords, np.asarray(theta, dtype=np.float64), np)
     return {k: float(vals[k]) for k in model_keys(coords.model)}
 
 
-def raw_jacobian(coords: Coordinates, theta) -> tuple:
+def raw_jacobian(coords: Coordinates, theta: ArrayLike) -> tuple:
     """``(keys, d raw / d theta)``: the raw parameters' derivatives in the coordinates (central differences of
     the closed-form map, for the delta-method standard errors of r, L, Je)."""
     theta = np.asarray(theta, dtype=np.float64)
