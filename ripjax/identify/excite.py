@@ -56,8 +56,9 @@ def _positive(name, v) -> float:
     return float(v)
 
 
-def excitation(params: Params, *, Ts=1e-3, t_chirp=17.0, t_pump=3.0, t_free=10.0, f0=0.2, f1=4.0,
-               amplitude=None, arm_rad=1.0, u_max=10.0) -> Excitation:
+def excitation(params: Params, *, Ts: float = 1e-3, t_chirp: float = 17.0, t_pump: float = 3.0,
+               t_free: float = 10.0, f0: float = 0.2, f1: float = 4.0, amplitude: float | None = None,
+               arm_rad: float = 1.0, u_max: float = 10.0) -> Excitation:
     """The recommended experiment for the plant ``params`` (the template), sampled every ``Ts`` s.
 
     Returns the samples ``t_k = k Ts`` of ``[0, t_chirp + t_pump + t_free)`` and ``u_k`` (V), see the module
