@@ -34,12 +34,17 @@ from __future__ import annotations
 
 import math
 import time
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from ..errors import InputError
 from ..params import Params
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+    from .logs import Log
 from .coords import combinations, raw_jacobian, raw_values
 from .shooting import (
     DEFAULT_SETTINGS,
@@ -119,7 +124,8 @@ _WHY_FIXED = {
 }
 
 
-def fit(logs, template: Params, fit_keys=None, settings: FitSettings = None, progress=None,
+def fit(logs: Log | Sequence[Log], template: Params, fit_keys: Sequence[str] | None = None,
+        settings: FitSettings | None = None, progress: Callable[[int, float, float], None] | None = None,
         problem: Problem | None = None) -> FitResult:
     """Fit the plant to ``logs`` (:class:`~ripjax.identify.logs.Log`, one or several experiments) from ``template``.
 
