@@ -27,11 +27,17 @@ import gzip
 import math
 import zlib
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from ..errors import InputError, quoted
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Iterable
+
+    from numpy.typing import ArrayLike
 
 __all__ = ["COLUMNS", "Log", "read_log", "read_sequence", "write_log", "log_from_arrays", "MAX_LOG_BYTES"]
 
@@ -69,7 +75,7 @@ def _check_counts(counts_per_rev):
     return int(counts_per_rev)
 
 
-def log_from_arrays(t, u, x1, x2, name: str = "log") -> Log:
+def log_from_arrays(t: ArrayLike, u: ArrayLike, x1: ArrayLike, x2: ArrayLike, name: str = "log") -> Log:
     """A checked :class:`Log` from arrays (the checks of :func:`read_log`, without line numbers)."""
     arrays = []
     for what, a in (("t", t), ("u", u), ("x1", x1), ("x2", x2)):
@@ -93,7 +99,7 @@ def log_from_arrays(t, u, x1, x2, name: str = "log") -> Log:
     return Log(*arrays, name=name)
 
 
-def read_log(path, counts_per_rev=None) -> Log:
+def read_log(path: str | os.PathLike[str], counts_per_rev: int | None = None) -> Log:
     """Read a log (see the module docstring); angles in counts with ``counts_per_rev``.
 
     Raises:
@@ -118,7 +124,7 @@ def read_log(path, counts_per_rev=None) -> Log:
     return Log(col["t"], col["u"], col["x1"], col["x2"], name=name)
 
 
-def read_sequence(path) -> tuple:
+def read_sequence(path: str | os.PathLike[str]) -> tuple:
     """``(t, u)`` of a voltage sequence: a file of the log format with the columns ``t,u`` (what ``ripjax excite``
     writes without ``--simulate``) or a whole log (its ``x1, x2`` are ignored); the checks of :func:`read_log`."""
     col = _read_columns(path, ("t", "u"), COLUMNS)
@@ -199,7 +205,8 @@ def _is_number(text) -> bool:
     return True
 
 
-def write_log(path, log: Log, comments=(), counts_per_rev=None, digits: int = 10, gz=None) -> Path:
+def write_log(path: str | os.PathLike[str], log: Log, comments: Iterable[str] = (), counts_per_rev: int | None = None,
+              digits: int = 10, gz: bool | None = None) -> Path:
     """Write ``log`` in the format of the module docstring (``#`` lines first from ``comments``; gzip'd when
     ``path`` ends in ``.gz`` or ``gz`` is true, which :func:`read_log` reads too); with
     ``counts_per_rev`` the angles as whole encoder counts (``round(angle counts_per_rev / 2 pi)``)."""
