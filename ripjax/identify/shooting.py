@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from functools import partial
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -35,6 +35,11 @@ from ..params import Params
 from .coords import Coordinates, coordinates, params_of
 from .logs import Log
 from .openloop import open_loop_states
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
 
 __all__ = ["FitSettings", "DEFAULT_SETTINGS", "MIN_BLOCKS", "Problem", "make_problem", "residuals", "total_cost",
            "normal_equations", "simulated_angles"]
@@ -103,7 +108,8 @@ def _cut(n: int, seg: int) -> list:
     return starts
 
 
-def make_problem(logs, template: Params, fit_keys=None, settings: FitSettings = None) -> Problem:
+def make_problem(logs: Log | Sequence[Log], template: Params, fit_keys: Sequence[str] | None = None,
+                 settings: FitSettings | None = None) -> Problem:
     """Check the logs against the fit (before any work) and cut them into segments.
 
     Raises:
@@ -221,7 +227,7 @@ def _args(problem: Problem):
             jnp.asarray(np.array(list(c.fixed.values()), float), dt))
 
 
-def residuals(problem: Problem, z, X0) -> tuple:
+def residuals(problem: Problem, z: ArrayLike, X0: ArrayLike) -> tuple:
     """``(r_y (S, L, 2) with padding 0, r_c (P, 4))`` at the dimensionless coordinates ``z`` and the segment
     starts ``X0`` (NumPy; what :func:`~ripjax.identify.fit.fit` minimises)."""
     static, t, s, f = _args(problem)
@@ -233,14 +239,14 @@ def residuals(problem: Problem, z, X0) -> tuple:
     return ry, rc
 
 
-def total_cost(problem: Problem, z, X0) -> float:
+def total_cost(problem: Problem, z: ArrayLike, X0: ArrayLike) -> float:
     """``|r_y|^2 + |r_c|^2`` at ``(z, X0)``; ``inf`` where the simulation is not finite."""
     ry, rc = residuals(problem, z, X0)
     c = float(np.sum(ry**2) + np.sum(rc**2))
     return c if math.isfinite(c) else math.inf
 
 
-def normal_equations(problem: Problem, z, X0, meat: bool = False):
+def normal_equations(problem: Problem, z: ArrayLike, X0: ArrayLike, meat: bool = False) -> tuple:
     """``(cost, A, g)``: the cost ``|r_y|^2 + |r_c|^2`` and the Gauss-Newton normal equations ``A = J^T J``,
     ``g = J^T r`` over the unknowns ``(z, X0 flattened)``, with ``J`` from ``jax.jacfwd`` per segment (what
     :func:`~ripjax.identify.fit.fit` solves; the tests compare it with central differences of :func:`residuals`).
@@ -288,7 +294,7 @@ def _normal(problem: Problem, z, X0, meat: bool = False):
     return cost, A, g
 
 
-def simulated_angles(problem: Problem, z, X0) -> list:
+def simulated_angles(problem: Problem, z: ArrayLike, X0: ArrayLike) -> list:
     """The simulated angles of the fitted segments, per log (N, 2)."""
     static, t, s, f = _args(problem)
     ang, _ = _forward(static, t, s, f, problem.n_sub, jnp.asarray(z), jnp.asarray(X0), jnp.asarray(problem.H),
