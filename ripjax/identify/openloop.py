@@ -14,6 +14,8 @@ of the fit goes through it).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -23,10 +25,13 @@ from ..errors import InputError
 from ..model import model_constants
 from ..params import Params
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
 __all__ = ["open_loop_states", "simulate_open_loop"]
 
 
-def open_loop_states(params: Params, x0, h, u, n_sub: int = 1):
+def open_loop_states(params: Params, x0: ArrayLike, h: ArrayLike, u: ArrayLike, n_sub: int = 1) -> jax.Array:
     """States at the sample times: ``(len(h) + 1, 4)``, row 0 is ``x0``; ``h`` (S,) the sample lengths,
     ``u`` (S,) the held inputs.  Traceable (a ``lax.scan``; ``h = 0`` leaves the state as it is, which
     is how padded samples are skipped)."""
@@ -50,7 +55,7 @@ def _states(params, x0, h, u, n_sub):
     return open_loop_states(params, x0, h, u, n_sub)
 
 
-def simulate_open_loop(params: Params, t, u, x0, n_sub: int = 1) -> np.ndarray:
+def simulate_open_loop(params: Params, t: ArrayLike, u: ArrayLike, x0: ArrayLike, n_sub: int = 1) -> np.ndarray:
     """The open-loop response to the voltages ``u`` (N,) held over the samples of ``t`` (N,): the states at
     ``t``, (N, 4), from ``x0`` at ``t[0]``, with ``n_sub`` RK4 steps per sample (the last ``u`` is unused).
 
