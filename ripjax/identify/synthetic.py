@@ -9,6 +9,8 @@ counts_per_rev`` (:func:`ripjax.rig.quantise`).  The log records the commanded v
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..errors import InputError
@@ -17,13 +19,19 @@ from ..rig import DEFAULT_RIG, RigProfile, quantise
 from .logs import Log, log_from_arrays
 from .openloop import simulate_open_loop
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from .excite import Excitation
+
 __all__ = ["rig_log", "synthetic_log", "HANGING"]
 
 HANGING = (0.0, np.pi, 0.0, 0.0)
 """At rest with the pendulum hanging: where the recommended experiment starts."""
 
 
-def rig_log(params: Params, t, u, *, rig: RigProfile = DEFAULT_RIG, x0=HANGING, dt=None, name="synthetic") -> Log:
+def rig_log(params: Params, t: ArrayLike, u: ArrayLike, *, rig: RigProfile = DEFAULT_RIG, x0: ArrayLike = HANGING,
+            dt: float | None = None, name: str = "synthetic") -> Log:
     """The log a rig with profile ``rig`` records when commanded the voltages ``u`` at the samples ``t`` (uniform,
     spaced ``rig.Ts``), starting from ``x0``; ``dt`` (default ``rig.Ts``) the RK4 step, dividing ``Ts``."""
     if not isinstance(rig, RigProfile):
@@ -42,6 +50,7 @@ def rig_log(params: Params, t, u, *, rig: RigProfile = DEFAULT_RIG, x0=HANGING, 
     return log_from_arrays(t, u, th[:, 0], th[:, 1], name=name)
 
 
-def synthetic_log(params: Params, excitation, *, rig: RigProfile = DEFAULT_RIG, x0=HANGING, name="synthetic") -> Log:
+def synthetic_log(params: Params, excitation: Excitation, *, rig: RigProfile = DEFAULT_RIG, x0: ArrayLike = HANGING,
+                  name: str = "synthetic") -> Log:
     """:func:`rig_log` of an :class:`~ripjax.identify.excite.Excitation` (its ``t`` and ``u``)."""
     return rig_log(params, excitation.t, excitation.u, rig=rig, x0=x0, name=name)
