@@ -23,8 +23,14 @@ default rig's sampling with these tolerances).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    import os
+
+    from .fit import FitResult
 
 __all__ = ["tolerance_table", "tolerance_toml", "load_tolerance", "N_SIGMA"]
 
@@ -32,7 +38,7 @@ N_SIGMA = 3.0
 """How many standard errors the tolerance box spans on each side."""
 
 
-def tolerance_table(result, n_sigma: float = N_SIGMA, floor: float = 0.005, cap: float = 0.9) -> dict:
+def tolerance_table(result: FitResult, n_sigma: float = N_SIGMA, floor: float = 0.005, cap: float = 0.9) -> dict:
     """``{"default": 0.0, name: tol, ...}`` from a :class:`~ripjax.identify.fit.FitResult` (the module
     docstring's rule); the keys are the fitted plant's parameters except ``g``."""
     p = result.params
@@ -58,7 +64,7 @@ def tolerance_toml(table: dict, header: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-def load_tolerance(path) -> dict:
+def load_tolerance(path: str | os.PathLike[str]) -> dict:
     """The ``[tolerance]`` table of a file (a ``tolerance.toml`` or any rig profile) as ``{"default": ..., name:
     ...}``; every other key of the file is ignored.  One-line InputError (the rig profile's checks)."""
     from ..rig import load_rig
