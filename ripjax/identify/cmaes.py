@@ -29,7 +29,7 @@ def _cost(problem: Problem, v, p) -> float:
 
 
 def fit_cmaes(problem: Problem, budget_s: float, *, seed: int = 0, sigma_z: float = 0.1, sigma_angle: float = 2e-3,
-              sigma_rate: float = 0.1, popsize=None) -> dict:
+              sigma_rate: float = 0.1, popsize: int | None = None) -> dict:
     """CMA-ES on the fit's residual for ``budget_s`` seconds of wall-clock (after one compiling evaluation).
 
     Returns ``{"z", "X0", "cost", "evaluations", "generations", "seconds" (list), "best_cost" (list, the best
