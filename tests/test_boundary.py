@@ -47,7 +47,7 @@ def case():
 
 def test_the_gradient_equals_central_differences_of_the_hard_fraction_on_the_same_lines(case):
     s, theta, est, lines = case
-    assert est.n_crossings >= 10 and est.n_dropped == 0
+    assert est.n_crossings >= 10 and est.n_dropped == 0 and est.n_discontinuous == 0
     for i in range(4):
         e = np.eye(4)[i] * H
         plus, _, c_plus = line_lengths(theta + e, s, lines, m_grid=M_GRID, n_bisect=N_BISECT)

@@ -42,9 +42,16 @@ of ``t_k`` (a segment ends there), ``-1`` where it is on the right.  So
 
 Both partials come from one forward-mode ``jax.jacfwd`` of the rollout at the crossing state (4 tangents
 for ``theta``, 1 along the line).  The sign ``s_k`` is taken from the *indicator* (the bisection's
-bracket), ``g`` only for the derivative: a crossing whose bracket ends do not show a continuous ``g``
-(``|g_hi - g_lo|`` far larger than ``|g_t|`` times the bracket width, or ``g_t``'s sign against
-``s_k``) is counted as *discontinuous* and dropped (its contribution set to 0; the count is reported).
+bracket), ``g`` only for the derivative.  Measured at the search's horizon (5 s, the stuck design of
+``experiments/boundary_estimator.py``): nearly every crossing is a settle-term crossing with ``|g_t|`` of
+1e5 to 1e6 per unit ``t`` and ``g`` far from linear over a bracket of 6e-5 (after 10 halvings of a
+1/15 interval: the run lingers near the separatrix, then settles or does not); there ``g_t``'s sign can
+disagree with ``s_k`` and ``|g_hi - g_lo|`` is hundreds, yet the *ratio* ``g_theta / g_t`` equals the
+one after 20 halvings (where ``g`` is continuous across the bracket, jumps ~ ``|g_t|`` times the
+bracket) to 2 or 3 digits: both partials are dominated by the same unstable mode.  So a crossing is
+dropped only where the ratio is not finite (a float32 tangent overflow); ``drop_discontinuous=True`` also
+drops the crossings whose bracket shows a discontinuous ``g`` (``|g_hi - g_lo| > jump_factor |g_t|
+(hi - lo) + 1e-3``, or ``sign(g_t) != s_k``); both counts are reported.
 
 **Crossings.**  A grid of ``m_grid`` points per line (``t_j = j / (m_grid - 1)``, the ends included: one
 batched hard rollout of ``n_lines * m_grid`` states), then ``n_bisect`` bisection steps in each grid
@@ -244,7 +251,9 @@ class BoundaryEstimate(NamedTuple):
     value: float
     n_crossings: int
     n_dropped: int
-    """crossings where ``g`` is not continuous across the final bracket (contribution set to 0)"""
+    """crossings whose contribution was set to 0 (module docstring)"""
+    n_discontinuous: int
+    """crossings whose final bracket shows ``g`` discontinuous or ``g_t`` against ``s_k`` (a diagnostic)"""
     rollouts: int
     """rollouts spent (the jacfwd counted as 5)"""
     grid_fraction: float
@@ -255,7 +264,7 @@ class BoundaryEstimate(NamedTuple):
     """(L, 4) per-line derivative of the length"""
     crossings: dict
     """per crossing: ``line``, ``t``, ``s`` (+1: caught on the left), ``dt_dtheta`` (C, 4), ``g_t``, ``jump``,
-    ``dropped``, ``active`` (the term of ``g`` at its max, :data:`MARGIN_TERMS`)"""
+    ``dropped``, ``discontinuous``, ``active`` (the term of ``g`` at its max, :data:`MARGIN_TERMS`)"""
 
 
 def _check(theta, settings, n_lines, m_grid, n_bisect, seed):
@@ -333,11 +342,12 @@ def _lengths(caught, m_grid, li, t, c_lo):
     return length
 
 
-def boundary_estimate(theta, settings: SearchSettings, *, n_lines: int = 256, m_grid: int = 16, n_bisect: int = 10,
-                      seed: int = 0, jump_factor: float = 10.0) -> BoundaryEstimate:
+def boundary_estimate(theta, settings: SearchSettings, *, n_lines: int = 256, m_grid: int = 16, n_bisect: int = 20,
+                      seed: int = 0, jump_factor: float = 10.0, drop_discontinuous: bool = False) -> BoundaryEstimate:
     """The boundary-integral estimate of ``dF/dtheta`` and ``F`` on ``n_lines`` lines (module docstring),
-    with every per-line and per-crossing figure.  A crossing is dropped as discontinuous when
-    ``|g_hi - g_lo| > jump_factor |g_t| (hi - lo) + 1e-3`` or ``sign(g_t) != s_k``."""
+    with every per-line and per-crossing figure.  A crossing counts as discontinuous when
+    ``|g_hi - g_lo| > jump_factor |g_t| (hi - lo) + 1e-3`` or ``sign(g_t) != s_k``; it is dropped when its
+    ``dt/dtheta`` is not finite, or (``drop_discontinuous``) when it is discontinuous."""
     th, n_lines, m_grid, n_bisect, seed = _check(theta, settings, n_lines, m_grid, n_bisect, seed)
     jump_factor = _checks.positive_float("jump_factor", jump_factor)
     kern, dtype, th = _prepare(settings, th)
@@ -351,7 +361,7 @@ def boundary_estimate(theta, settings: SearchSettings, *, n_lines: int = 256, m_
     s = np.where(c_lo, 1.0, -1.0)
     dt_dth = np.zeros((C, 4))
     g_t = np.zeros(C)
-    dropped = np.zeros(C, bool)
+    dropped = discontinuous = np.zeros(C, bool)
     active = np.zeros(C, int)
     if C:
         pad = _bucket(C)
@@ -363,8 +373,8 @@ def boundary_estimate(theta, settings: SearchSettings, *, n_lines: int = 256, m_
         jump = np.abs(g_hi - g_lo)
         with np.errstate(divide="ignore", invalid="ignore"):
             dt_dth = -g_th / g_t[:, None]
-        dropped = ((jump > jump_factor * np.abs(g_t) * (hi - lo) + 1e-3) | (np.sign(g_t) != s)
-                   | ~np.all(np.isfinite(dt_dth), axis=1))
+        discontinuous = (jump > jump_factor * np.abs(g_t) * (hi - lo) + 1e-3) | (np.sign(g_t) != s)
+        dropped = ~np.all(np.isfinite(dt_dth), axis=1) | (discontinuous if drop_discontinuous else False)
         contrib = np.where(dropped[:, None], 0.0, s[:, None] * dt_dth)
         np.add.at(line_grads, li, contrib)
     else:
@@ -372,14 +382,15 @@ def boundary_estimate(theta, settings: SearchSettings, *, n_lines: int = 256, m_
     grad = line_grads.mean(axis=0)
     se = line_grads.std(axis=0, ddof=1) / math.sqrt(n_lines) if n_lines > 1 else np.full(4, np.nan)
     rollouts = n_lines * m_grid + (_bucket(C) * (n_bisect + 5) if C else 0)
-    return BoundaryEstimate(grad, se, float(lengths.mean()), int(C), int(dropped.sum()), int(rollouts),
+    return BoundaryEstimate(grad, se, float(lengths.mean()), int(C), int(dropped.sum()), int(discontinuous.sum()),
+                            int(rollouts),
                             float(caught.mean()), lengths, line_grads,
                             {"line": li, "t": t, "s": s, "dt_dtheta": dt_dth, "g_t": g_t, "jump": jump,
-                             "dropped": dropped, "active": active})
+                             "dropped": dropped, "discontinuous": discontinuous, "active": active})
 
 
 def boundary_gradient(theta, settings: SearchSettings, *, n_lines: int = 256, m_grid: int = 16,
-                      n_bisect: int = 10, seed: int = 0) -> BoundaryGradient:
+                      n_bisect: int = 20, seed: int = 0) -> BoundaryGradient:
     """``(grad (4,), se (4,), value, n_crossings)``: the boundary-integral estimate of the gradient of the
     hard fraction caught (:func:`boundary_estimate` without the diagnostics).
 
