@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import CLIError, as_input_error, first_line
 from .options import (
@@ -27,6 +28,15 @@ from .options import (
     positive_float,
 )
 from .output import check_out_parent
+
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
+
+    from ..params import Params
+
 
 __all__ = ["INITS", "parse_init", "parse_box", "parse_objective", "add_arguments", "check_out_file",
            "check_start_placement", "format_result_poles", "resolve_budget", "warn_not_improved", "RIG_ONLY",
@@ -50,7 +60,7 @@ def parse_init(text: str) -> str:
     return str(text)
 
 
-def parse_box(values) -> tuple:
+def parse_box(values: Sequence[str]) -> tuple:
     """``--box RE_MIN RE_MAX IM_MAX`` -> a ripjax.search.space.DesignBox (one-line errors)."""
     from ..search.space import DesignBox
 
@@ -73,7 +83,7 @@ def parse_objective(text: str) -> str:
     return key
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init", type=parse_init, default="C2",
                    help="starting poles: C1, C2, random, or four poles inside --box such as '-3,-4,-2+1j,-2-1j' "
                         "(default C2)")
@@ -124,7 +134,7 @@ def add_arguments(p) -> None:
     add_common(p)
 
 
-def check_out_file(text) -> Path:
+def check_out_file(text: str) -> Path:
     if text is None or not str(text).strip():
         raise CLIError(f"--out must name a .json file, got {str(text)!r}")
     out = Path(text)
@@ -142,7 +152,7 @@ def check_out_file(text) -> Path:
     return out
 
 
-def check_start_placement(poles, params) -> None:
+def check_start_placement(poles: ArrayLike | str | None, params: Params) -> None:
     """The start placed on the plant's float64 linearisation, checked (``ripjax.place``), before any work: a
     plant on which it cannot be placed (nearly uncontrollable, say) is one line saying so, not a search that
     ends in "K must be finite".  ``poles``: a pole string or array, or None (a random start: the plant only)."""
@@ -155,7 +165,7 @@ def check_start_placement(poles, params) -> None:
             place(A, B, parse_poles(poles) if isinstance(poles, str) else poles)
 
 
-def format_result_poles(poles_re_im) -> str:
+def format_result_poles(poles_re_im: Sequence[Sequence[float]]) -> str:
     """``[[-4.75, 0], [-2, 3], [-2, -3], ...]`` -> ``-4.75, -2±3j, ...`` (as the other commands print poles)."""
     import numpy as np
 
@@ -171,7 +181,7 @@ HYBRID = "hybrid"
 POPSIZE = 8
 
 
-def resolve_budget(args, rig: bool) -> None:
+def resolve_budget(args: argparse.Namespace, rig: bool) -> None:
     """``args.method`` and its one budget (``args.steps`` or ``args.evaluations``); the other is refused."""
     if args.method is None:
         gradient_options = [o for o in ("steps", "lr", "checkpoint_every", "eval_every") if given(args, o)]
