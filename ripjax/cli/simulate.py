@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .controllers import gains, note_limits, pole_sets
 from .options import (
     STATE_HELP,
@@ -16,6 +18,17 @@ from .options import (
     rig_u_max,
 )
 from .output import OutputFolder, check_out_folder, progress_bar, record, save_figure, write_csv
+
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Iterable
+    from pathlib import Path
+
+    from numpy.typing import ArrayLike
+
+    from ..closed_loop import Trajectory
+    from ..rig import RigProfile
+
 
 NAME = "simulate"
 HELP = "simulate closed loops and plot their responses (cf. Figs. 12, 14)"
@@ -40,7 +53,7 @@ STATUS = ("held", "fell", "blew_up")
 """The ``status`` column: the verdict codes of :data:`ripjax.closed_loop.VERDICTS` as CSV words."""
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     add_poles(p)
     p.add_argument("--x0", action="append", metavar="X1,X2,X3,X4",
                    help=f"initial state ({STATE_HELP}); repeat for several starts (default: 0,0.3,0,0)")
@@ -51,7 +64,8 @@ def add_arguments(p) -> None:
     add_run_options(p)
 
 
-def write_run_log(path, t, u, x1, x2, comments) -> None:
+def write_run_log(path: Path, t: ArrayLike, u: ArrayLike, x1: ArrayLike, x2: ArrayLike,
+                  comments: Iterable[str]) -> None:
     """``--log``: one run in the log format of :mod:`ripjax.identify.logs`, up to its first non-finite row."""
     import numpy as np
 
@@ -68,7 +82,7 @@ def log_name(trajectory_name: str) -> str:
     return "log_" + trajectory_name.removeprefix("trajectory_")
 
 
-def outcome(traj, k=None) -> dict:
+def outcome(traj: Trajectory, k: int | None = None) -> dict:
     """Verdict, event time and MP of run ``k`` of a :class:`ripjax.Trajectory` (as the library says)."""
     import math
 
@@ -87,7 +101,7 @@ def verdict_text(o: dict) -> str:
     return o["verdict"] if o["event_time_s"] is None else f"{o['verdict']} at t = {o['event_time_s']:.3g} s"
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     starts = [parse_state(s, args.float32) for s in (args.x0 or ["0,0.3,0,0"])]  # before JAX's import
@@ -149,7 +163,7 @@ def run(args) -> int:
     return 0
 
 
-def until_event(t, x, u, event_time_s) -> dict:
+def until_event(t: ArrayLike, x: ArrayLike, u: ArrayLike, event_time_s: float) -> dict:
     """Peak |u| and arm travel (max |x1|) over the run, or up to the fall (blow-up) when it fell: what
     happens after the pendulum went over is not the controller's doing, and not what a figure shows."""
     import numpy as np
@@ -189,7 +203,7 @@ def _summary(args, results, files, where="") -> None:
     print(f"wrote {len(files) + 2} files to {args.out}")
 
 
-def rig_title(rig) -> str:
+def rig_title(rig: RigProfile) -> str:
     """``rig: Ts = 1 ms, 2048 counts/rev, ω_c = 50 rad/s, |u| ≤ 10 V`` (and the delay when there is one)."""
     import math
 
