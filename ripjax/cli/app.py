@@ -20,12 +20,17 @@ import os
 import signal
 import sys
 import threading
+from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from . import animate, excite, export, identify, measure, optimize, report, reproduce, simulate, sweep
 from .early_checks import check_before_jax
 from .options import CLIError, CLIInterrupt, Parser, first_line, normalise_argv
 from .output import describe_os_error
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
 
 __all__ = ["main", "build_parser", "CLIError", "COMMANDS"]
 
@@ -35,7 +40,7 @@ COMMANDS = (reproduce, sweep, simulate, measure, optimize, animate, report, expo
 DESIGN_HINT = 'the pole designer needs its optional dependency Bokeh: pip install "ripjax[design]"'
 
 
-def configure_jax(args) -> None:
+def configure_jax(args: argparse.Namespace) -> None:
     """Precision (float64 unless --float32), one CPU device per core and the persistent compilation
     cache: :func:`ripjax.sharding.configure_entry_point`."""
     from ..sharding import configure_entry_point
@@ -82,7 +87,7 @@ def _remove_jax_hook() -> None:
     sys.meta_path[:] = [f for f in sys.meta_path if not isinstance(f, _ConfigureJaxOnImport)]
 
 
-def configure_on_first_import(args) -> None:
+def configure_on_first_import(args: argparse.Namespace) -> None:
     """:func:`configure_jax` now if JAX is already imported (the command run in a Python process), else
     when it is first imported (``ripjax ...``: the input is checked first, without JAX)."""
     if "jax" in sys.modules:
@@ -278,7 +283,7 @@ def _run(args) -> int:
             signal.signal(signum, handler)
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     argv = normalise_argv(list(sys.argv[1:] if argv is None else argv))
     parser = build_parser()
     args, extras = parser.parse_known_args(argv)
