@@ -9,8 +9,16 @@ from __future__ import annotations
 
 import re
 import sys
+from typing import TYPE_CHECKING
 
 from .options import CLIError, as_input_error, load_params
+
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Sequence
+
+    from ..params import Params
+
 
 __all__ = ["Controller", "slug", "pole_sets", "gains", "note_limits"]
 
@@ -54,7 +62,7 @@ class _GainSet:
         self.source, self.u_max = ",".join(repr(float(k)) for k in self.K), None
 
 
-def pole_sets(texts, args) -> list:
+def pole_sets(texts: Sequence[str], args: argparse.Namespace) -> list:
     """``--poles`` values, then ``--gain`` values, as :class:`Controller` objects; the same controller
     twice is refused.  An ``lqr:`` spec is solved on the ``--params`` plant.  With ``--gain`` and no
     ``--poles``, the default pole sets (``texts``) are not added."""
@@ -83,7 +91,7 @@ def pole_sets(texts, args) -> list:
     return sets
 
 
-def gains(controllers, params) -> dict:
+def gains(controllers: Sequence[Controller], params: Params) -> dict:
     """``{label: K}`` placed on the linearisation of ``params``, both in float64 whatever the working
     precision (:func:`ripjax.place.plant_matrices`); the placement is the library's checked one (an
     uncontrollable plant or an inaccurate placement is a one-line error that says which)."""
@@ -97,7 +105,7 @@ def gains(controllers, params) -> dict:
                 for ps in controllers}
 
 
-def note_limits(controllers, u_max) -> None:
+def note_limits(controllers: Sequence[Controller], u_max: float | None) -> None:
     """Warn (always, also with --quiet) when an optimised set runs under another voltage limit."""
     for ps in controllers:
         if ps.u_max is not None and ps.u_max != u_max:
