@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .options import CLIError, add_params, add_rig, as_input_error, load_params, load_rig_option, positive_float
 from .output import check_out_parent, make_parents, remove_empty
+
+if TYPE_CHECKING:
+    import argparse
+
 
 NAME = "excite"
 HELP = "write the recommended identification experiment (a voltage sequence), or a synthetic log of it"
@@ -25,7 +30,7 @@ about 1 rad at f0 on --params unless --amplitude is given. Sample time: the rig'
 .csv.gz: written gzip'd."""
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     add_params(p)
     add_rig(p, "its Ts, u_max, delay and encoder (with --simulate)")
     p.add_argument("--simulate", action="store_true", help="also the open-loop response x1,x2 of --params")
@@ -46,7 +51,7 @@ def add_arguments(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no summary")
 
 
-def check_out_csv(text, force: bool) -> Path:
+def check_out_csv(text: str, force: bool) -> Path:
     out = Path(str(text))
     if not (out.name.endswith(".csv") or out.name.endswith(".csv.gz")):
         raise CLIError(f"--out must be a .csv or .csv.gz file, got {text}")
@@ -58,7 +63,7 @@ def check_out_csv(text, force: bool) -> Path:
     return out
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..identify.excite import excitation
