@@ -12,11 +12,17 @@ import sys
 import threading
 import time
 from contextlib import contextmanager
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Iterator
+
 
 __all__ = ["enabled", "stage", "note"]
 
 
-def enabled(args) -> bool:
+def enabled(args: argparse.Namespace) -> bool:
     """Feedback on: not ``--quiet``, and stderr is a terminal or ``--progress`` was given."""
     if getattr(args, "quiet", False):
         return False
@@ -28,14 +34,14 @@ def enabled(args) -> bool:
         return False
 
 
-def note(args, text: str) -> None:
+def note(args: argparse.Namespace, text: str) -> None:
     """One line of feedback (when :func:`enabled`)."""
     if enabled(args):
         print(text, file=sys.stderr, flush=True)
 
 
 @contextmanager
-def stage(args, text: str, tick: float = 1.0):
+def stage(args: argparse.Namespace, text: str, tick: float = 1.0) -> Iterator[None]:
     """``with stage(args, "measure: C2 (1 of 3): held and caught on 16384 states"):`` prints the text with
     a running clock (rewritten in place on a terminal, every ``tick`` s) and then ``... done (12.3 s)``."""
     if not enabled(args):
