@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .options import CLIError, add_out, add_params, as_input_error, integer, load_params, positive_float
 from .output import OutputFolder, check_out_folder, record, save_figure
+
+if TYPE_CHECKING:
+    import argparse
+
 
 NAME = "identify"
 HELP = "fit the plant's parameters to logs of a rig (Levenberg-Marquardt through the simulator)"
@@ -28,7 +34,7 @@ tolerance.toml (3-sigma plant tolerances for optimize --rig ... --tolerance) and
 converge writes nothing (exit 2)."""
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", nargs="*", metavar="LOG", help="log files (CSV: t,u,x1,x2; .csv.gz too); one or more")
     add_params(p)
     p.add_argument("--fit", metavar="KEYS", default=None,
@@ -46,7 +52,7 @@ def add_arguments(p) -> None:
                    "terminal")
 
 
-def parse_fit_keys(text):
+def parse_fit_keys(text: str | None) -> list[str] | None:
     if text is None:
         return None
     keys = [k.strip() for k in str(text).split(",")]
@@ -55,7 +61,7 @@ def parse_fit_keys(text):
     return keys
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import json
 
     from ..identify import read_log
