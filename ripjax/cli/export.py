@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from ..export.names import DEFAULT_NAME, FORMAT_NAMES, check_name
@@ -18,6 +19,10 @@ from .options import (
     parse_u_max,
 )
 from .output import OutputFolder, check_out_folder, record
+
+if TYPE_CHECKING:
+    import argparse
+
 
 NAME = "export"
 HELP = "write the sampled controller of a pole set for a rig as C, Python, MATLAB or JSON"
@@ -73,7 +78,7 @@ def parse_name(text: str) -> str:
         raise OptionValueError(str(exc)) from None
 
 
-def add_arguments(p) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--poles", metavar="POLES",
                    help="the pole set: C1, C2, optimized:NAME, lqr:Q=...,R=... or four poles such as "
                         "'-5,-4.1,-5+3j,-5-3j', placed on the --params plant's linearisation (required)")
@@ -116,7 +121,7 @@ def _rig(args):
     return rig
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     if args.poles is None:
         raise CLIError("--poles is required: the pole set to export, e.g. --poles C2")
     if not args.format:
