@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import CLIError, CLIInterrupt, as_input_error
 from .feedback import enabled
@@ -32,6 +33,10 @@ from .optimize_options import (
 from .optimize_rig import run_rig
 from .options import check_runs, check_steps, given, json_safe, load_params, parse_u_max, refuse_without_rig
 from .output import FileLock, WriteError, make_parents, remove_empty
+
+if TYPE_CHECKING:
+    import argparse
+
 
 __all__ = ["NAME", "HELP", "EPILOG", "add_arguments", "run", "parse_init", "parse_u_max", "format_result_poles",
            "resolve_budget"]
@@ -82,7 +87,7 @@ refused."""
 
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     if getattr(args, "rig", None) is not None:
         return run_rig(args)
     refuse_without_rig(args, *RIG_ONLY)
