@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import CLIError, CLIInterrupt, as_input_error
 from .feedback import enabled, stage
@@ -23,6 +24,10 @@ from .optimize_options import (
 )
 from .options import check_runs, check_steps, given, json_safe, load_params, load_rig_option, rig_record, rig_u_max
 from .output import FileLock, WriteError, make_parents, remove_empty
+
+if TYPE_CHECKING:
+    import argparse
+
 
 __all__ = ["run_rig", "NOT_WITH_RIG", "VALIDATION_PLANT_SEED"]
 
@@ -48,7 +53,7 @@ def _check_rig_options(args):
                        "robust_measures; train on other plants (default 100)")
 
 
-def run_rig(args) -> int:
+def run_rig(args: argparse.Namespace) -> int:
     """``ripjax optimize --rig ...``: the checks (before JAX), the robust search, its held-out measures, the file."""
     out = check_out_file(args.out)
     _check_rig_options(args)
