@@ -11,8 +11,8 @@ external resources), rendered with :class:`string.Template` from the files under
   (``ripjax/data/optimized_poles.json``), or a file given explicitly.  Every set is measured beside C1
   and C2 without and with a 10 V limit (:func:`ripjax.search.measures.controller_measures`; the page
   draws what it returns): held and caught shares of a Sobol sample of the design box, reaches for both
-  criteria, peak voltage, arm travel and settling from a pendulum start of 0.3 rad; region maps (caught / held / fell) and MP against the pendulum
-  start as figures;
+  criteria, peak voltage, arm travel and settling from a pendulum start of 0.3 rad; region maps
+  (caught / held / fell) and MP against the pendulum start as figures;
 * optionally an animation GIF from ``ripjax animate``.
 """
 

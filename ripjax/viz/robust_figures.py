@@ -26,9 +26,10 @@ _COLOURS = ("black", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:r
 
 def robust_figure(designs: dict, histories: dict | None = None, responses: dict | None = None, *,
                   targets: tuple[float, float] = (0.72, 0.60)) -> Figure:
-    """``designs``: ``{label: ripjax.search.rig_measures.rig_measures dict}``; ``histories``: ``{label: [(wall_s, train_hard), ...]}``;
-    ``responses``: ``{label: (t, x1, caption)}``.  A history or response whose label starts with a design's
-    label has that design's colour.  Returns the matplotlib figure."""
+    """``designs``: ``{label: ripjax.search.rig_measures.rig_measures dict}``;
+    ``histories``: ``{label: [(wall_s, train_hard), ...]}``; ``responses``: ``{label: (t, x1, caption)}``.
+    A history or response whose label starts with a design's label has that design's colour.  Returns the
+    matplotlib figure."""
     n = 1 + (histories is not None) + (responses is not None)
     fig = new_figure(figsize=(5.6 * n, 4.8))
     axes = np.atleast_1d(fig.subplots(1, n))
