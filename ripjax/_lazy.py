@@ -10,11 +10,15 @@ every layer may import (``docs/architecture.md``).
 from __future__ import annotations
 
 from importlib import import_module
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 __all__ = ["face"]
 
 
-def face(package: str, names: dict[str, str]):
+def face(package: str, names: dict[str, str]) -> tuple[Callable[[str], object], Callable[[], list[str]]]:
     """``(__getattr__, __dir__)`` for ``package`` whose public ``names`` map to the submodule defining them."""
     module = import_module(package)
 
