@@ -65,7 +65,7 @@ __all__ = [
 ]
 
 def evaluate_starts(K: ArrayLike, X: ArrayLike, *, params: Params = ripjax.PAPER_PARAMS, u_max: float | None = None,
-                    t_final=5.0, dt=1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    t_final: float = 5.0, dt: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(held, caught, mp)`` for every start of ``X`` (N, 4) under ``u = -K x``: one batched call of the
     library's :func:`ripjax.metrics.verdicts` (the same definitions as everywhere else)."""
     v = verdicts(K, np.asarray(X), params=params, t_final=t_final, dt=dt, u_max=u_max)
