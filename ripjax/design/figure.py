@@ -4,6 +4,7 @@ the time response, side by side (matplotlib, no pyplot)."""
 from __future__ import annotations
 
 import io
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,8 +14,11 @@ from ..viz.plots import outcome_categories, plot_region_map
 from .engine import CAUGHT, FELL, plane_axes
 from .panels import PAIR_COLOR
 
+if TYPE_CHECKING:
+    from .engine import DesignSettings, MapResult, Response
 
-def design_figure_png(r, resp, open_loop, settings) -> bytes:
+
+def design_figure_png(r: MapResult, resp: Response, open_loop: np.ndarray, settings: DesignSettings) -> bytes:
     """One PNG with the s-plane, the region map and the time response (matplotlib, no pyplot)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
