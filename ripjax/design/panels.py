@@ -53,6 +53,8 @@ from .engine import (
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
+    from .engine import DesignSettings, MapResult, Response
+
 COLORS = {FELL: "#d9d9d9", HELD: "#f2b134", CAUGHT: "#3a9d5d"}
 PAIR_COLOR, REAL_COLOR = "#1f5fbf", "#d9480f"
 OPT_SECONDS = ("3", "5", "10", "20")
@@ -128,7 +130,7 @@ def pole_columns(p: ArrayLike) -> dict:
     }
 
 
-def poles_from_columns(data) -> np.ndarray:
+def poles_from_columns(data: dict) -> np.ndarray:
     """Poles from what the browser sent (validated: the browser's data is never trusted)."""
     try:
         x = [float(v) for v in data["x"]]
@@ -142,7 +144,7 @@ def poles_from_columns(data) -> np.ndarray:
     return check_poles(p)
 
 
-def html_numbers(r, resp, settings) -> str:
+def html_numbers(r: MapResult, resp: Response, settings: DesignSettings) -> str:
     n = r.numbers
     S = n["n_sobol"]
     K = ", ".join(f"{k:.4g}" for k in r.K)
