@@ -13,7 +13,7 @@ QUOTE_LIMIT = 200
 """The most characters of a user's input an error message quotes (the rest is cut, with the count)."""
 
 
-def quoted(value, limit: int = QUOTE_LIMIT) -> str:
+def quoted(value: object, limit: int = QUOTE_LIMIT) -> str:
     """``repr(value)`` for an error message, cut to ``limit`` characters: ``'abc...' (60000 characters)``."""
     text = value if isinstance(value, str) else None
     r = repr(value)
