@@ -27,13 +27,19 @@ from __future__ import annotations
 
 import math
 import numbers
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from ..errors import InputError, quoted
 from ..params import PAPER_PARAMS, Params
 from ..rig import DEFAULT_RIG, RigProfile
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
 
 __all__ = ["ControllerSpec", "design_controller", "controller_spec", "sampled_loop_matrix", "spectral_radius",
            "describe_plant", "describe_rig", "header_lines"]
@@ -134,7 +140,7 @@ def _counts(name: str, value) -> tuple:
     return out
 
 
-def sampled_loop_matrix(A, B, K, rig: RigProfile) -> np.ndarray:
+def sampled_loop_matrix(A: ArrayLike, B: ArrayLike, K: ArrayLike, rig: RigProfile) -> np.ndarray:
     """The sampled loop's linear model ``z_{k+1} = M z_k`` (encoders' rounding and the clip left out).
 
     ``z_k = (x_k, theta_{k-1}, v_{k-1})`` (8,), and with ``rig.delay`` also ``u_{k-1}`` (9,), where the plant
@@ -174,12 +180,13 @@ def sampled_loop_matrix(A, B, K, rig: RigProfile) -> np.ndarray:
     return M
 
 
-def spectral_radius(M) -> float:
+def spectral_radius(M: ArrayLike) -> float:
     """``max |eig(M)|``."""
     return float(np.abs(np.linalg.eigvals(np.asarray(M, np.float64))).max())
 
 
-def controller_spec(K, rig: RigProfile = DEFAULT_RIG, *, x_ref=None, counts_at_zero=(0, 0), poles=(),
+def controller_spec(K: ArrayLike, rig: RigProfile = DEFAULT_RIG, *, x_ref: ArrayLike | None = None,
+                    counts_at_zero: tuple[int, int] = (0, 0), poles: Sequence[complex] = (),
                     sampled_radius: float = math.nan, plant: str = "", pole_label: str = "", rig_label: str = "",
                     ) -> ControllerSpec:
     """A :class:`ControllerSpec` from a gain ``K`` and a rig profile, checked (no design check: see
@@ -199,8 +206,9 @@ def controller_spec(K, rig: RigProfile = DEFAULT_RIG, *, x_ref=None, counts_at_z
                           rig_label=rig_label or describe_rig(rig), version=str(__version__))
 
 
-def design_controller(poles, params: Params = PAPER_PARAMS, rig: RigProfile = DEFAULT_RIG, *, x_ref=None,
-                      counts_at_zero=(0, 0), optimized_path=None, plant_source: str | None = None,
+def design_controller(poles: ArrayLike | str, params: Params = PAPER_PARAMS, rig: RigProfile = DEFAULT_RIG, *,
+                      x_ref: ArrayLike | None = None, counts_at_zero: tuple[int, int] = (0, 0),
+                      optimized_path: str | os.PathLike[str] | None = None, plant_source: str | None = None,
                       rig_source: str | None = None) -> ControllerSpec:
     """The controller of ``poles`` on the plant ``params`` for the rig ``rig``, as a :class:`ControllerSpec`.
 
