@@ -22,7 +22,7 @@ MATLAB_KEYWORDS = frozenset({"break", "case", "catch", "classdef", "continue", "
 """MATLAB's reserved words (``iskeyword``): none can name a function."""
 
 
-def check_name(name, what: str = "the controller's name") -> str:
+def check_name(name: object, what: str = "the controller's name") -> str:
     """``name`` if it can name a C prefix, a MATLAB function and a Python module: a letter, then letters,
     digits or ``_``, at most 40 characters (with ``_counts`` within MATLAB's 63), no Python or MATLAB
     keyword; else a one-line :class:`~ripjax.errors.InputError` that starts with ``what``."""
