@@ -8,8 +8,12 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import InputError
+
+if TYPE_CHECKING:
+    import os
 
 __all__ = ["PRESETS_DIR", "preset_names", "resolve_params_path", "params_file"]
 
@@ -22,7 +26,7 @@ def preset_names() -> list:
     return sorted(p.stem for p in PRESETS_DIR.glob("*.toml"))
 
 
-def resolve_params_path(path) -> Path:
+def resolve_params_path(path: str | os.PathLike[str]) -> Path:
     """A parameter file's path, or a preset's file for a bare preset name (one without a suffix or folder that
     is not an existing file); an unknown bare name is one line listing the known presets."""
     p = Path(path)
@@ -35,7 +39,7 @@ def resolve_params_path(path) -> Path:
                      f"(or the path of a TOML file)")
 
 
-def params_file(path) -> Path:
+def params_file(path: str | os.PathLike[str]) -> Path:
     """The parameter file ``path`` names (:func:`resolve_params_path`), checked to exist and be a file; the
     first checks of :func:`ripjax.load_params`, also run by the CLI before JAX loads.  One-line InputError."""
     p = resolve_params_path(path)
