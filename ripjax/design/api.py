@@ -31,6 +31,9 @@ from .engine import CAUGHT, FELL, HELD, check_grid, parse_pole_text
 if TYPE_CHECKING:
     from typing import Any
 
+    from .app import Registry
+    from .engine import Engine, Worker
+
 TIMEOUT_S = 120.0
 
 
@@ -110,12 +113,12 @@ class _Base(tornado.web.RequestHandler):
 
 
 class HealthHandler(_Base):
-    def get(self):
+    def get(self) -> None:
         self.reply({"ok": True, "tabs": self.registry.count(), "pending": self.worker.pending()})
 
 
 class EvaluateHandler(_Base):
-    async def get(self):
+    async def get(self) -> None:
         async def work():
             poles = parse_pole_text(self.arg("poles", "C2"), self.engine.settings.optimized_path)
             plane = self.arg("plane", "x1x2", 10)
@@ -141,7 +144,7 @@ class EvaluateHandler(_Base):
 
 
 class ResponseHandler(_Base):
-    async def get(self):
+    async def get(self) -> None:
         async def work():
             poles = parse_pole_text(self.arg("poles", "C2"), self.engine.settings.optimized_path)
             text = self.arg("x0", "0,0.3,0,0", 200)
@@ -159,7 +162,7 @@ class ResponseHandler(_Base):
         await self.guarded(work)
 
 
-def api_routes(engine, worker, registry):
+def api_routes(engine: Engine, worker: Worker, registry: Registry) -> list[tuple[str, type, dict]]:
     kw = dict(engine=engine, worker=worker, registry=registry)
     return [
         (r"/api/health", HealthHandler, kw),
