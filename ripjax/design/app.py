@@ -22,6 +22,7 @@ import math
 import threading
 import uuid
 from functools import partial
+from typing import TYPE_CHECKING
 from urllib.parse import urlencode
 
 import numpy as np
@@ -54,6 +55,11 @@ from .panels import (  # noqa: F401 - the page's helpers, importable from here a
     poles_from_columns,
 )
 
+if TYPE_CHECKING:
+    from bokeh.application import Application
+
+    from .engine import Engine, Worker
+
 
 class Registry:
     """The open tabs of one server (for the "another tab" notice)."""
@@ -62,7 +68,7 @@ class Registry:
         self._lock = threading.Lock()
         self.pages: dict = {}
 
-    def add(self, page):
+    def add(self, page: DesignPage) -> None:
         with self._lock:
             self.pages[page.id] = page
             pages = list(self.pages.values())
@@ -70,7 +76,7 @@ class Registry:
         for p in pages:
             p.notify_tabs(n)
 
-    def remove(self, page):
+    def remove(self, page: DesignPage) -> None:
         with self._lock:
             self.pages.pop(page.id, None)
             pages = list(self.pages.values())
@@ -196,7 +202,7 @@ class DesignPage(Panels, Actions):
     def _refresh_tabs(self):
         self.notify_tabs(self.registry.count())
 
-    def notify_tabs(self, count: int):
+    def notify_tabs(self, count: int) -> None:
         if getattr(self, "_tab_count", None) == count:
             return
         self._tab_count = count
@@ -369,7 +375,7 @@ class DesignPage(Panels, Actions):
 
 
 
-def make_app(engine, worker, registry: Registry, defaults: dict):
+def make_app(engine: Engine, worker: Worker, registry: Registry, defaults: dict) -> Application:
     """The Bokeh application: one :class:`DesignPage` per session."""
     from bokeh.application import Application
     from bokeh.application.handlers import FunctionHandler
