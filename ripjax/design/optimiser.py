@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +23,11 @@ from ..errors import InputError
 from ..poles import clip_to_box
 from . import _compute as cp
 from .engine import Engine
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike
 
 __all__ = ["Optimiser", "GRADIENT_STEPS"]
 
@@ -51,7 +57,7 @@ class Optimiser:
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def stop(self):
+    def stop(self) -> None:
         self._stop.set()
 
     def _settings(self):
@@ -59,7 +65,7 @@ class Optimiser:
         return cp.SearchSettings(init="C2", u_max=s.u_max, steps=40, lr=s.opt_lr, n_train=s.opt_n_train,
                                  t_final=s.t_final, dt=s.dt, box=s.box, region=s.region, params=s.params)
 
-    def step_function(self):
+    def step_function(self) -> tuple:
         """``(settings, vg)``: the jitted forward-mode value-and-grad of the surrogate (compiled once)."""
         import jax.numpy as jnp
 
@@ -73,7 +79,7 @@ class Optimiser:
                 Optimiser._compiled[key] = (st, problem.vg)
             return Optimiser._compiled[key]
 
-    def start(self, poles, seconds: float, progress) -> None:
+    def start(self, poles: ArrayLike, seconds: float, progress: Callable[[dict], None]) -> None:
         if self.running:
             raise InputError("the optimiser is already running")
         self._stop.clear()
