@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -20,6 +21,9 @@ import ripjax
 from ripjax.metrics import mp_and_final_state
 
 from . import _compute as cp
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 SETTLE = np.array([0.1, 0.05, 0.5, 0.5])
 PLANE_AXES = {"x1x2": (0, 1), "x2x4": (1, 3), "x1x3": (0, 2)}
@@ -70,7 +74,7 @@ class DesignServer:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def stop(self):
+    def stop(self) -> None:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
@@ -83,7 +87,7 @@ class DesignServer:
 _LIN = {}
 
 
-def gain(poles):
+def gain(poles: ArrayLike) -> np.ndarray:
     if "AB" not in _LIN:
         A, B, _, _ = jax.jit(ripjax.linearize)()
         _LIN["AB"] = (A, B)
@@ -91,7 +95,8 @@ def gain(poles):
     return np.asarray(ripjax.place(A, B, np.asarray(poles, dtype=complex)), dtype=float)
 
 
-def reference(poles, *, plane="x1x2", n=21, n_sobol=256, u_max=None, resolution=0.01):
+def reference(poles: ArrayLike, *, plane: str = "x1x2", n: int = 21, n_sobol: int = 256, u_max: float | None = None,
+              resolution: float = 0.01) -> dict:
     """What the page should show for ``poles``, from the library alone."""
     K = gain(poles)
     region = cp.DEFAULT_REGION
@@ -123,7 +128,7 @@ def reference(poles, *, plane="x1x2", n=21, n_sobol=256, u_max=None, resolution=
     }
 
 
-def reference_response(poles, x0, u_max=None):
+def reference_response(poles: ArrayLike, x0: ArrayLike, u_max: float | None = None) -> dict:
     K = gain(poles)
     tr = ripjax.simulate(K, np.asarray(x0, dtype=float), u_max=u_max)
     t, x, u = np.asarray(tr.t), np.asarray(tr.x), np.asarray(tr.u)
