@@ -18,6 +18,15 @@ import argparse
 import math
 import socket
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import os
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike
+
+    from ..params import Params
 
 __all__ = ["add_arguments", "run", "serve", "INSTALL_HINT", "main"]
 
@@ -110,9 +119,11 @@ def _configure_jax(float64: bool) -> None:
     configure_entry_point(float64=float64)
 
 
-def serve(poles="C2", *, params=None, u_max=None, port: int = DEFAULT_PORT, open_browser: bool = True,
-          grid: int = 41, plane: str = "x1x2", n_sobol: int = 1024, optimized_path=None,
-          t_final: float = 5.0, dt: float = 1e-3, ready=None, log=print) -> int:
+def serve(poles: str | ArrayLike = "C2", *, params: Params | None = None, u_max: float | None = None,
+          port: int = DEFAULT_PORT, open_browser: bool = True, grid: int = 41, plane: str = "x1x2",
+          n_sobol: int = 1024, optimized_path: str | os.PathLike[str] | None = None, t_final: float = 5.0,
+          dt: float = 1e-3, ready: Callable[[str, object], None] | None = None,
+          log: Callable[[str], None] = print) -> int:
     """Start the designer and serve until interrupted (blocking).  Returns an exit code.
 
     ``params`` is a :class:`ripjax.Params` (or ``None`` for Table 1).  ``ready(url, server)`` is called
