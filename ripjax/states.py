@@ -26,7 +26,7 @@ from .errors import InputError
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-__all__ = ["RegionBox", "DEFAULT_REGION", "sobol_states", "plane_states"]
+__all__ = ["RegionBox", "DEFAULT_REGION", "sobol_states", "plane_states", "plane_grid"]
 
 _AXIS_NAMES = ("x1", "x2", "x3", "x4")
 
@@ -88,3 +88,11 @@ def plane_states(x_axis: int | str, y_axis: int | str, xs: ArrayLike, ys: ArrayL
     X = np.zeros((gx.size, 4))
     X[:, i], X[:, j] = gx.ravel(), gy.ravel()
     return X
+
+
+def plane_grid(x_axis: int | str, y_axis: int | str, x_range: tuple[float, float], y_range: tuple[float, float],
+               nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(xs (nx,), ys (ny,), X (ny * nx, 4))``: ``nx`` evenly spaced values over ``x_range`` (ends included),
+    ``ny`` over ``y_range``, and their :func:`plane_states`."""
+    xs, ys = np.linspace(*x_range, nx), np.linspace(*y_range, ny)
+    return xs, ys, plane_states(x_axis, y_axis, xs, ys)

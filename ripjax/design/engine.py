@@ -33,7 +33,7 @@ import ripjax
 from ..errors import InputError
 from ..place import check_pole_set
 from ..poles import canonical_order
-from ..states import plane_states
+from ..states import plane_grid
 from . import _compute as cp
 
 if TYPE_CHECKING:
@@ -157,8 +157,7 @@ def check_grid(n: object) -> int:
 def grid_states(plane: str, n: int, region: cp.RegionBox) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(xs (n,), ys (n,), X (n*n, 4))``: start ``X[j*n + i]`` is ``(xs[i], ys[j])`` in ``plane``."""
     (i, xlo, xhi), (j, ylo, yhi) = plane_axes(plane, region)
-    xs, ys = np.linspace(xlo, xhi, n), np.linspace(ylo, yhi, n)
-    return xs, ys, plane_states(i, j, xs, ys)
+    return plane_grid(i, j, (xlo, xhi), (ylo, yhi), n, n)
 
 
 @dataclass

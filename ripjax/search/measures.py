@@ -25,10 +25,12 @@ from ..params import Params
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable
 
+    from numpy.typing import ArrayLike
+
     from ..metrics import Verdicts
 
-__all__ = ["controller_measures", "region_categories", "region_plane_axes", "limit_key", "LIMITS", "SWEEP_ANGLES",
-           "REGION_PLANE"]
+__all__ = ["controller_measures", "plane_categories", "region_categories", "region_plane_axes", "limit_key",
+           "LIMITS", "SWEEP_ANGLES", "REGION_PLANE"]
 
 LIMITS = (None, 10.0)
 """The voltage limits every pole set is measured under: none (the paper's model) and 10 V."""
@@ -56,8 +58,23 @@ def limit_key(u_max: float | None) -> str:
 
 def region_plane_axes(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
     """The grid values ``(xs (nx,), ys (ny,))`` of :data:`REGION_PLANE` at ``nx x ny`` points."""
-    _, _, xr, yr = REGION_PLANE
-    return np.linspace(*xr, nx), np.linspace(*yr, ny)
+    from ..states import plane_grid
+
+    return plane_grid(*REGION_PLANE, nx, ny)[:2]
+
+
+def plane_categories(gains: dict[str, ArrayLike], plane: tuple, grid: tuple[int, int], *,
+                     u_max: float | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """``(xs, ys, {name: (ny, nx) categories})``: the region map of each gain over ``plane``
+    (``(x axis, y axis, x range, y range)``, other states 0) on a ``grid = (nx, ny)``
+    :func:`ripjax.states.plane_grid`, from one :func:`ripjax.metrics.verdicts` call per gain (t_f 5 s,
+    Table 1's plant), as the search figures draw them."""
+    from ..metrics import verdicts
+    from ..states import plane_grid
+
+    xs, ys, x0 = plane_grid(*plane, *grid)
+    return xs, ys, {name: region_categories(verdicts(np.asarray(K), x0, u_max=u_max), ys.size, xs.size)
+                    for name, K in gains.items()}
 
 
 def region_categories(v: Verdicts, ny: int, nx: int) -> np.ndarray:
@@ -70,11 +87,11 @@ def region_categories(v: Verdicts, ny: int, nx: int) -> np.ndarray:
 def _starts(resolution: float, n_box: int, region_points: tuple[int, int]) -> tuple[dict, np.ndarray, np.ndarray]:
     """``(blocks {name: starts}, d2, d1)``: every start one limit's batch runs, by block, and the reach grids."""
     from ..metrics import axis_states
-    from ..states import DEFAULT_REGION, plane_states, sobol_states
+    from ..states import DEFAULT_REGION, plane_grid, sobol_states
 
     d2 = np.linspace(0.0, 1.5, int(np.ceil(1.5 / resolution)) + 1)
     d1 = np.linspace(0.0, math.pi, int(np.ceil(math.pi / max(resolution, 1e-2))) + 1)
-    plane = plane_states(REGION_PLANE[0], REGION_PLANE[1], *region_plane_axes(*region_points))
+    plane = plane_grid(*REGION_PLANE, *region_points)[2]
     blocks = {"box": sobol_states(n_box, DEFAULT_REGION, seed=0), "x2+": axis_states("x2", d2),
               "x2-": axis_states("x2", -d2), "x1+": axis_states("x1", d1), "x1-": axis_states("x1", -d1),
               "x1=1": axis_states("x1", [1.0]), "x2=0.3": axis_states("x2", [0.3]),

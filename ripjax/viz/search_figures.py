@@ -19,10 +19,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..closed_loop import simulate
-from ..metrics import FAIL_ANGLE, max_pendulum_angle, verdicts
+from ..metrics import FAIL_ANGLE, max_pendulum_angle
+from ..search.measures import plane_categories
 from ..search.space import DEFAULT_BOX
-from ..states import plane_states
-from .regions import outcome_categories, plot_region_maps
+from .regions import plot_region_maps
 from .responses import plot_responses
 from .style import new_figure, poles_label, save
 
@@ -145,13 +145,11 @@ def make_figures(summary: dict, out_dir: str | os.PathLike[str],
 def _region_figures(runs, name, out_dir, grid) -> list:
     u_max = _u_max(runs)
     written = []
-    for ax_x, ax_y, xr, yr in PLANES:
-        xs, ys = np.linspace(*xr, grid[0]), np.linspace(*yr, grid[1])
-        x0 = plane_states(ax_x, ax_y, xs, ys)
-        panels = {}
-        for key in ("C1", "C2", "gradient"):
-            v = verdicts(np.asarray(runs[key]["K"]), x0, u_max=u_max)
-            panels[_LABEL[key]] = (outcome_categories(v).reshape(ys.size, xs.size), _complex(runs[key]["poles"]))
+    keys = ("C1", "C2", "gradient")
+    for plane in PLANES:
+        ax_x, ax_y = plane[:2]
+        xs, ys, cats = plane_categories({key: runs[key]["K"] for key in keys}, plane, grid, u_max=u_max)
+        panels = {_LABEL[key]: (cats[key], _complex(runs[key]["poles"])) for key in keys}
         fig = plot_region_maps(xs, ys, panels, ax_x, ax_y,
                                title=f"Outcome over the ({ax_x}(0), {ax_y}(0)) plane, other states 0 "
                                      f"({setting_title(name, u_max)})")
