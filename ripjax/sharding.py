@@ -110,11 +110,17 @@ def shard_batch(x: jax.typing.ArrayLike, devices: Sequence[jax.Device] | None = 
     n_dev = len(devices)
     N = x.shape[0]
     pad = (padded_rows(N, n_dev) if rows is None else int(rows)) - N
-    if n_dev == 1 and jax.process_count() == 1 and not pad:
+    single = n_dev == 1 and jax.process_count() == 1
+    if single and not pad:
         return x, N
     host = np.asarray(x)
     if pad:
         host = np.concatenate([host, np.repeat(host[-1:], pad, axis=0)], axis=0)
+    if single:
+        # no sharding annotation on one device: a padded batch then hits the same compiled program as an
+        # unpadded one of the same shape (a NamedSharding over a one-device mesh is a different key, and
+        # compiled that kernel a second time)
+        return jnp.asarray(host), N
     sharding = batch_sharding(devices)
     arr = jax.make_array_from_callback(host.shape, sharding, lambda idx: host[idx])
     return arr, N
