@@ -298,6 +298,15 @@ def report(args):
         rows.append((f"**boundary integral**, {res['lines']} lines x {res['grid']} points, {res['bisect']} halvings",
                      {d: (pt["boundary"][d]["value"], pt["boundary"][d]["se"]) for d in DIRS},
                      f"{pt['rollouts']} ({pt['n_crossings']} crossings)", f"boundary integral, {res['lines']} lines"))
+        extra = SDIR / "boundary_line_seeds.json"
+        if pname == "stuck" and extra.exists():  # the pooled estimate of 4 line sets (the study's and 3 more)
+            sets = [pt["boundary"]] + list(json.loads(extra.read_text())["seeds"].values())
+            n = len(sets)
+            rows.append((f"**boundary integral, {n} line sets pooled** ({n} x {res['lines']} lines: the study's and "
+                         "`--line-seeds`)",
+                         {d: (sum(x[d]["value"] for x in sets) / n,
+                              math.sqrt(sum(x[d]["se"] ** 2 for x in sets)) / n) for d in DIRS},
+                         f"{n * pt['rollouts']}", f"boundary integral, {n} x {res['lines']} lines"))
         for key, label, short in OTHER:
             if key in pt["other_estimators"]:
                 e = pt["other_estimators"][key]
@@ -327,6 +336,29 @@ def report(args):
     fig.suptitle("Gradient estimates of the hard caught fraction (ideal loop, 5 s), ± 1 standard error", fontsize=10)
     fig.tight_layout()
     fig.savefig(SDIR / "boundary_estimator.png", dpi=110)
+    runs = sorted(SDIR.glob("boundary_search_seed*.json"))
+    if runs:
+        rs = [json.loads(r.read_text()) for r in runs]
+        md += ["**Adam with the boundary gradient, from C2** (ideal loop, caught, no limit; "
+               f"`{rs[0]['command']}` per seed; {rs[0]['lines']}; held-out: {rs[0]['heldout']}; the last iterate, "
+               "no best-iterate selection; evaluation equivalents of 256 rollouts, the unit of the table above, in "
+               "which CMA-ES and the hybrid got 121)", "",
+               "| seed | held-out 2^14 (2048) at the last step within 121 eval-eq | eval-eq used | step | "
+               "held-out 2^14 (2048) at the end | eval-eq | best held-out 2^14 seen (step) | search seconds to "
+               "121 eval-eq |", "|---|---|---|---|---|---|---|---|"]
+        for r in rs:
+            h = r["history"]
+            mark = next(x for x in h if "last_within_evaluations" in x)
+            best = max(h, key=lambda x: x["heldout_caught_2^14"])
+            md.append(f"| {r['seed']} | {mark['heldout_caught_2^14']:.4f} ({mark['heldout_caught_2048']:.4f}) | "
+                      f"{mark['evaluation_equivalents_256']:.1f} | {mark['step']} | {h[-1]['heldout_caught_2^14']:.4f} "
+                      f"({h[-1]['heldout_caught_2048']:.4f}) | {h[-1]['evaluation_equivalents_256']:.1f} | "
+                      f"{best['heldout_caught_2^14']:.4f} ({best['step']}) | {mark['search_wall_s']:.0f} |")
+        mean = lambda k, pick: sum(pick(r["history"])[k] for r in rs) / len(rs)  # noqa: E731
+        at = lambda h: next(x for x in h if "last_within_evaluations" in x)  # noqa: E731
+        md += ["", f"Means over the {len(rs)} seeds, on the 2048 held-out states of the table above: "
+               f"{mean('heldout_caught_2048', at):.4f} within 121 evaluation equivalents, "
+               f"{mean('heldout_caught_2048', lambda h: h[-1]):.4f} at the end.", ""]
     text = "\n".join(md)
     _write(SDIR / "boundary_estimator.md", text + "\n")
     print(text)

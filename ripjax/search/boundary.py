@@ -42,13 +42,14 @@ of ``t_k`` (a segment ends there), ``-1`` where it is on the right.  So
 
 Both partials come from one forward-mode ``jax.jacfwd`` of the rollout at the crossing state (4 tangents
 for ``theta``, 1 along the line).  The sign ``s_k`` is taken from the *indicator* (the bisection's
-bracket), ``g`` only for the derivative.  Measured at the search's horizon (5 s, the stuck design of
-``experiments/boundary_estimator.py``): nearly every crossing is a settle-term crossing with ``|g_t|`` of
-1e5 to 1e6 per unit ``t`` and ``g`` far from linear over a bracket of 6e-5 (after 10 halvings of a
-1/15 interval: the run lingers near the separatrix, then settles or does not); there ``g_t``'s sign can
-disagree with ``s_k`` and ``|g_hi - g_lo|`` is hundreds, yet the *ratio* ``g_theta / g_t`` equals the
-one after 20 halvings (where ``g`` is continuous across the bracket, jumps ~ ``|g_t|`` times the
-bracket) to 2 or 3 digits: both partials are dominated by the same unstable mode.  So a crossing is
+bracket), ``g`` only for the derivative.  Measured at the search's horizon (5 s, float32, the stuck design
+of ``experiments/boundary_estimator.py --bracket-check``, ``results/search/boundary_bracket_check.json``):
+every crossing there is a settle-term crossing with ``|g_t|`` of order 1e5 per unit ``t``, and ``g`` is far
+from linear over a bracket of 6.5e-5 (10 halvings of a 1/15 interval: the run lingers near the separatrix,
+then settles or does not): 23 of 33 brackets look discontinuous and 14 have ``sign(g_t) != s_k``.  After 20
+halvings (6e-8) ``g`` is continuous across every bracket but one (median jump 1.5 ``|g_t|`` times the
+bracket), and the *ratio* ``g_theta / g_t`` moved from the 10-halving one by a median 0.2 % (at most 3 %):
+both partials are dominated by the same unstable mode.  So a crossing is
 dropped only where the ratio is not finite (a float32 tangent overflow); ``drop_discontinuous=True`` also
 drops the crossings whose bracket shows a discontinuous ``g`` (``|g_hi - g_lo| > jump_factor |g_t|
 (hi - lo) + 1e-3``, or ``sign(g_t) != s_k``); both counts are reported.
