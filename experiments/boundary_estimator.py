@@ -281,7 +281,7 @@ def report(args):
           "estimators' rows from `results/search/gradient_estimators.json` (same points, directions and "
           "held-out set). Derivatives of the caught fraction per unit theta along each unit direction, "
           "value ± standard error; cost in rollouts (a forward-mode rollout with k tangents counts k).", ""]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.6), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12.5, 4.8))
     for ax, (pname, pt) in zip(axes, res["points"].items(), strict=True):
         rows = []
         for h, vals in pt["fd_hard_2^14"].items():
@@ -331,7 +331,7 @@ def report(args):
         ax.axvline(0.0, color="0.6", lw=0.8)
         ax.set_xlabel("derivative of the caught fraction per unit theta")
         ax.set_title(f"at {pname}", fontsize=10)
-    axes[0].invert_yaxis()
+        ax.invert_yaxis()
     axes[1].legend(fontsize=8, loc="lower left")
     fig.suptitle("Gradient estimates of the hard caught fraction (ideal loop, 5 s), ± 1 standard error", fontsize=10)
     fig.tight_layout()
