@@ -48,7 +48,8 @@ import numpy as np  # noqa: E402
 
 import ripjax  # noqa: E402
 from ripjax.params import PAPER_PARAMS, load_params  # noqa: E402
-from ripjax.rig import DEFAULT_RIG, load_rig, rig_measures, sample_plants  # noqa: E402
+from ripjax.rig import DEFAULT_RIG, load_rig, sample_plants  # noqa: E402
+from ripjax.search.rig_measures import rig_measures  # noqa: E402
 from ripjax.search.space import poles_to_theta, theta_to_poles  # noqa: E402
 from ripjax.states import sobol_states  # noqa: E402
 

@@ -196,3 +196,32 @@ def test_the_private_rule_catches_a_violation(monkeypatch):
     n = text.count("\n")
     assert found == [(f"ripjax/search/space.py:{n - 1}", "ripjax.closed_loop._rk4")], found
     assert not [t for _, here, t in private_imports() if here == "ripjax.design.app" and "_compute" in t]
+
+
+SCRIPTS = sorted(p for d in ("experiments", "benchmarks", "examples") for p in (PACKAGE.parent / d).glob("**/*.py"))
+
+
+def _script_imports(path: Path):
+    """``(module, name)`` for every ``from ripjax... import name`` of a script (functions included)."""
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "ripjax" \
+                and not node.level:
+            yield from ((node.module, a.name) for a in node.names)
+
+
+def test_every_name_the_scripts_import_from_ripjax_exists():
+    """The experiments, benchmarks and examples are not run by the suite; a function moved between modules
+    must still be found where they import it (issue 19 moved rig_measures and broke two experiments)."""
+    import importlib
+
+    assert len(SCRIPTS) > 10
+    missing = []
+    for path in SCRIPTS:
+        for module, name in _script_imports(path):
+            mod = importlib.import_module(module)
+            if not hasattr(mod, name):
+                try:
+                    importlib.import_module(f"{module}.{name}")
+                except ImportError:
+                    missing.append(f"{path.relative_to(PACKAGE.parent)}: from {module} import {name}")
+    assert not missing, "\n".join(missing)

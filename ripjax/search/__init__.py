@@ -3,7 +3,8 @@
 The public face (each name imported on first use): the design space
 (:class:`~ripjax.search.space.DesignBox`, ``theta`` <-> poles), the states
 (:class:`~ripjax.search.problem.RegionBox`, :func:`~ripjax.search.problem.sobol_states`) and measures of a
-result, the driver (:func:`~ripjax.search.driver.run_gradient`, :func:`~ripjax.search.driver.run_zeroth_order`,
+result (:func:`~ripjax.search.measures.controller_measures`, the report's; :func:`~ripjax.search.rig_measures.rig_measures`
+on sampled plants), the driver (:func:`~ripjax.search.driver.run_gradient`, :func:`~ripjax.search.driver.run_zeroth_order`,
 :class:`~ripjax.search.driver.SearchState`), the searches (:func:`~ripjax.search.gradient.run_search` on
 the ideal loop, :func:`~ripjax.search.hybrid.run_hybrid` (the default: gradient first, CMA-ES to finish),
 :func:`~ripjax.search.population.run_population`, :func:`~ripjax.search.baselines.run_baseline`,
@@ -30,6 +31,8 @@ _NAMES = {
     **dict.fromkeys(["PlantAggregate", "DEFAULT_AGGREGATE", "RigProblem", "make_rig_value_and_grad",
                      "rig_caught_per_plant", "run_robust_gradient", "run_robust_cmaes"], "robust"),
     **dict.fromkeys(["verify_boundary", "numpy_rk4_outcomes"], "verify"),
+    **dict.fromkeys(["controller_measures", "plane_categories"], "measures"),
+    **dict.fromkeys(["rig_measures", "rig_sensitivity"], "rig_measures"),
     **dict.fromkeys(["write_json_atomic"], "checkpoint"),
 }
 __all__ = sorted(_NAMES)
