@@ -3,7 +3,7 @@ surrogate and theta-smoothing, and a small search with it.
 
     nice -n 19 python experiments/boundary_estimator.py --study     # bias / variance at the stuck point and C2
     nice -n 19 python experiments/boundary_estimator.py --search    # Adam on theta with the estimator, from C2
-    nice -n 19 python experiments/boundary_estimator.py --bracket-check  # 10 against 20 halvings at 5 s
+    nice -n 19 python experiments/boundary_estimator.py --bracket-check  # 10 against 20 halvings, 16 against 64 points
     nice -n 19 python experiments/boundary_estimator.py --line-seeds  # the stuck point on three more line sets
     nice -n 19 python experiments/boundary_estimator.py --report    # tables and figure from the study's JSON
 
@@ -136,7 +136,8 @@ def study(args):
 
 def bracket_check(args):
     """The same crossings after 10 and after 20 halvings at the stuck point (64 lines, seed 1): how far ``g``
-    is from linear across the bracket, and how much the ratio ``dt/dtheta`` moves."""
+    is from linear across the bracket, and how much the ratio ``dt/dtheta`` moves; and 128 lines with 16
+    against 64 grid points (crossing pairs missed inside one interval?)."""
     import numpy as np
 
     from ripjax.search.boundary import boundary_estimate
@@ -159,6 +160,10 @@ def bracket_check(args):
                                    float(np.median(c["jump"] / (np.abs(c["g_t"]) * w))),
                                "median_abs_g_t": float(np.median(np.abs(c["g_t"]))), "grad": e.grad.tolist(),
                                "active_terms": np.bincount(c["active"], minlength=3).tolist()}
+    # missed crossing pairs: the same 128 lines with 16 and with 64 grid points
+    grids = {m: boundary_estimate(t, s, n_lines=128, m_grid=m, n_bisect=20, seed=1) for m in (16, 64)}
+    out["grid_16_against_64_on_128_lines"] = {str(m): {"n_crossings": e.n_crossings, "grad": e.grad.tolist(),
+                                                       "value": e.value} for m, e in grids.items()}
     ok = np.isfinite(rel)
     out["dt_dtheta_relative_change_10_to_20"] = {"median": float(np.median(rel[ok])),
                                                  "p90": float(np.quantile(rel[ok], 0.9)), "max": float(rel[ok].max()),

@@ -112,7 +112,7 @@ def _whole(name, v, lo):
 
 def make_lines(n_lines: int, seed: int = 0) -> Lines:
     """``n_lines`` lines: axes cycling 0, 1, 2, 3, ..., base points the first ``n_lines`` of a scrambled
-    Sobol set of the unit box (seed ``seed``; :func:`ripjax.states.sobol_states`)."""
+    Sobol set of the unit box (seed ``seed``; :func:`ripjax.search.problem.sobol_states`)."""
     n = _whole("n_lines", n_lines, 1)
     seed = _whole("seed", seed, 0)
     return Lines(np.arange(n) % 4, sobol_states(n, _UNIT, seed=seed))
@@ -133,7 +133,7 @@ def line_states(lines: Lines, t, region: RegionBox):
 @dataclasses.dataclass(frozen=True)
 class MarginReduction:
     """The two running maxima the margin needs, reduced on the fly along :func:`ripjax.closed_loop.rollout`:
-    MP (``max |x2|``, raised to ``2 pi`` by a blow-up, as :class:`~ripjax.closed_loop.MPReduction`) and the
+    MP (``max |x2|``, raised to ``2 pi`` by a blow-up, as ``ripjax.closed_loop.MPReduction``) and the
     arm travel ``max |x1|`` (a frozen or blown-up run keeps its state, so both equal
     :class:`~ripjax.closed_loop.OutcomeReduction`'s); ``finish`` -> ``(mp, arm_travel, x_final)``."""
 
@@ -290,7 +290,7 @@ def _bucket(n):
 
 def _crossings(kern, theta, lines, g, caught, m_grid, n_bisect, dtype):
     """The intervals where the grid's indicator changes, bisected: ``(line, lo, hi, g_lo, g_hi, caught_lo)``
-    as NumPy arrays of the real crossings (the batch is padded to :func:`_bucket`)."""
+    as NumPy arrays of the real crossings (the batch is padded to a power of two)."""
     li, j = np.nonzero(caught[:, 1:] != caught[:, :-1])
     C = li.size
     if C == 0:
