@@ -3,6 +3,7 @@ surrogate and theta-smoothing, and a small search with it.
 
     nice -n 19 python experiments/boundary_estimator.py --study     # bias / variance at the stuck point and C2
     nice -n 19 python experiments/boundary_estimator.py --search    # Adam on theta with the estimator, from C2
+    nice -n 19 python experiments/boundary_estimator.py --driver --seed S --steps 40  # the same through run_gradient
     nice -n 19 python experiments/boundary_estimator.py --bracket-check  # 10 against 20 halvings, 16 against 64 points
     nice -n 19 python experiments/boundary_estimator.py --line-seeds  # the stuck point on three more line sets
     nice -n 19 python experiments/boundary_estimator.py --report    # tables and figure from the study's JSON
@@ -369,10 +370,73 @@ def report(args):
     print(text)
 
 
+def search_driver(args):
+    """The search through the library's driver (:func:`ripjax.search.driver.run_gradient`, optax Adam) with
+    :class:`ripjax.search.boundary.BoundaryProblem`: the kept iterate is the best by the hard fraction of
+    256 training states (Sobol seed 1, the training set of gradient_vs_cma.md's CMA-ES), scored every step
+    (256 more rollouts a step, counted)."""
+    import dataclasses
+
+    import jax.numpy as jnp
+    import numpy as np
+    import optax
+
+    import ripjax
+    from ripjax.metrics import verdicts
+    from ripjax.search.boundary import BoundaryProblem
+    from ripjax.search.driver import SearchState, run_gradient
+    from ripjax.search.ideal import gain_from_theta
+    from ripjax.search.problem import sobol_states
+    from ripjax.search.settings import SearchSettings
+    from ripjax.search.space import poles_to_theta
+
+    s = dataclasses.replace(SearchSettings(), n_train=256, train_seed=1)
+    H = sobol_states(2**14, s.region, seed=0)
+
+    def heldout(t):
+        c = verdicts(gain_from_theta(jnp.asarray(t, jnp.float32)), H, t_final=s.t_final, dt=s.dt).caught
+        return float(c.mean()), float(c[:2048].mean())
+
+    pr = BoundaryProblem(s, n_lines=args.lines, m_grid=args.grid, n_bisect=args.bisect, seed=1000 * args.seed + 100)
+    opt = optax.adam(args.lr)
+    theta0 = jnp.asarray(poles_to_theta(ripjax.C2), jnp.float32)
+    state = SearchState(theta0, opt.init(theta0), 0, 0.0, None, [])
+
+    def record(step):
+        return {"step": step.step, "train_caught": step.scored[0], "lines_value": float(step.value),
+                "rollouts": pr.rollouts, "evaluation_equivalents_256": pr.rollouts / 256, "wall_s": step.wall_s,
+                "best": dict(step.state.best) if step.state is not None else None}
+
+    hist = []
+    state, why = run_gradient(pr, opt, state, steps=args.steps, score_every=1, record=record,
+                              progress=lambda st: (hist.append(record(st)), print(
+                                  f"step {st.step}: train {st.scored[0]:.4f}, best {st.state.best['train_hard']:.4f} "
+                                  f"(step {st.state.best['step']}), {pr.rollouts / 256:.1f} eval-eq", flush=True)))
+    within = [h for h in hist if h["rollouts"] <= args.mark_evaluations * 256]
+    res = {"command": f"nice -n 19 python experiments/boundary_estimator.py --driver --seed {args.seed} --steps "
+                      f"{args.steps} --lr {args.lr} --lines {args.lines} --grid {args.grid} --bisect {args.bisect} "
+                      f"--mark-evaluations {args.mark_evaluations}",
+           "machine": _machine(), "precision": "float32", "start": "C2", "stopped_by": why, "seed": args.seed,
+           "training": "256 Sobol states, seed 1 (scores every iterate; picks the kept one)",
+           "heldout": "2^14 Sobol states, seed 0 (its first 2048: gradient_vs_cma.md's held-out set)",
+           "history": hist}
+    for name, h in (("within_evaluations", within[-1]), ("end", hist[-1])):
+        b = h["best"]
+        res[f"best_{name}"] = {"evaluation_equivalents_256": h["evaluation_equivalents_256"], "after_step": h["step"],
+                               "best_step": b["step"], "train_caught": b["train_hard"],
+                               "heldout_caught_2^14_and_2048": heldout(b["theta"]), "theta": b["theta"]}
+        print(name, res[f"best_{name}"], flush=True)
+    res["last_iterate_heldout_2^14_and_2048"] = heldout(np.asarray(state.theta))
+    out = SDIR / f"boundary_driver_seed{args.seed}.json"
+    _write(out, json.dumps(res, indent=1))
+    print(f"wrote {out}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--study", action="store_true")
     ap.add_argument("--search", action="store_true")
+    ap.add_argument("--driver", action="store_true", help="the search through run_gradient, best iterate kept")
     ap.add_argument("--bracket-check", action="store_true")
     ap.add_argument("--line-seeds", action="store_true", help="the stuck point's estimate on line seeds 2, 3, 4")
     ap.add_argument("--report", action="store_true", help="tables and figure from boundary_estimator.json")
@@ -396,7 +460,7 @@ def main(argv=None) -> int:
     if args.report:
         report(args)
     for flag, run, defaults in (("study", study, (512, 16, 20)), ("line_seeds", line_seeds, (512, 16, 20)),
-                                ("search", search, (64, 8, 12))):
+                                ("search", search, (64, 8, 12)), ("driver", search_driver, (64, 8, 12))):
         if getattr(args, flag):
             run(argparse.Namespace(**{**vars(args), **{k: getattr(args, k) if getattr(args, k) is not None else d
                                                       for k, d in zip(("lines", "grid", "bisect"), defaults,

@@ -6,8 +6,11 @@ One short horizon (1 s), C2, 32 lines of 12 grid points, float64 (conftest): thr
 by every test through the module-scoped estimate.
 """
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 from ripjax import C2
@@ -15,6 +18,7 @@ from ripjax.errors import InputError
 from ripjax.metrics import verdicts
 from ripjax.search.boundary import (
     BoundaryGradient,
+    BoundaryProblem,
     Lines,
     boundary_estimate,
     boundary_gradient,
@@ -23,7 +27,8 @@ from ripjax.search.boundary import (
     make_lines,
     margin_kernels,
 )
-from ripjax.search.ideal import gain_from_theta
+from ripjax.search.driver import SearchState, run_gradient
+from ripjax.search.ideal import gain_from_theta, hard_objective
 from ripjax.search.settings import SearchSettings
 from ripjax.search.space import poles_to_theta
 
@@ -110,6 +115,24 @@ def test_the_grid_is_the_librarys_verdicts_and_the_value_its_monte_carlo_fractio
     g = boundary_gradient(theta, s, n_lines=N_LINES, m_grid=M_GRID, n_bisect=N_BISECT, seed=0)
     assert isinstance(g, BoundaryGradient) and g.n_crossings == est.n_crossings
     np.testing.assert_array_equal(g.grad, est.grad)
+
+
+def test_the_search_driver_ascends_the_boundary_gradient_and_counts_its_rollouts(case):
+    """One Adam step of run_gradient with BoundaryProblem: the gradient is the estimate of the same lines, the
+    step goes up it (Adam's first step is lr sign(g)), the kept iterate is scored on the training states."""
+    s, theta, est, _ = case
+    s = dataclasses.replace(s, n_train=N_LINES * M_GRID)  # the grid's batch: the kernels compiled above serve
+    pr = BoundaryProblem(s, n_lines=N_LINES, m_grid=M_GRID, n_bisect=N_BISECT, seed=0)
+    opt = optax.adam(0.05)
+    th0 = jnp.asarray(theta)
+    state, why = run_gradient(pr, opt, SearchState(th0, opt.init(th0), 0, 0.0, None, []), steps=1)
+    assert why == "steps" and state.step == 1
+    np.testing.assert_allclose(np.asarray(state.theta) - theta, 0.05 * np.sign(est.grad), atol=1e-6)
+    K = gain_from_theta(state.theta)
+    assert state.best["train_hard"] == hard_objective(K, pr.X, s)
+    assert pr.rollouts == est.rollouts + N_LINES * M_GRID
+    with pytest.raises(InputError, match="n_lines must be a whole number >= 1, got 0"):
+        BoundaryProblem(s, n_lines=0)
 
 
 @pytest.mark.parametrize("kw, match", [

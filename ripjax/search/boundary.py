@@ -85,11 +85,12 @@ from ..closed_loop import FAIL_ANGLE, FREEZE_ANGLE, make_loop, rollout
 from ..errors import InputError
 from ..linearize import linearize
 from ..states import RegionBox, sobol_states
-from .ideal import gain_from_theta
+from .ideal import gain_from_theta, hard_objective
 from .settings import SearchSettings
 
 __all__ = ["Lines", "make_lines", "line_states", "margin_kernels", "BoundaryGradient", "BoundaryEstimate",
-           "boundary_estimate", "boundary_gradient", "line_lengths", "MarginReduction", "MARGIN_TERMS"]
+           "boundary_estimate", "boundary_gradient", "line_lengths", "MarginReduction", "MARGIN_TERMS",
+           "BoundaryProblem"]
 
 _UNIT = RegionBox(lower=(0.0, 0.0, 0.0, 0.0), upper=(1.0, 1.0, 1.0, 1.0))
 
@@ -163,7 +164,6 @@ class MarginKernels(NamedTuple):
     derivative: object
 
 
-@functools.lru_cache(maxsize=16)
 def margin_kernels(s: SearchSettings, dtype) -> MarginKernels:
     """Jitted kernels on the ideal loop of ``s`` (hard clip at ``s.u_max``):
 
@@ -174,6 +174,14 @@ def margin_kernels(s: SearchSettings, dtype) -> MarginKernels:
       5 tangents at the positions ``t``, and the index of the term of ``g`` that is its max
       (:data:`MARGIN_TERMS`).
     """
+    # cached on what the loop depends on (not on the search's budget, states or schedule)
+    return _kernels(dataclasses.replace(SearchSettings(), t_final=s.t_final, dt=s.dt, u_max=s.u_max, box=s.box,
+                                        region=s.region, params=s.params, settle=s.settle, arm_limit=s.arm_limit),
+                    jnp.dtype(dtype))
+
+
+@functools.lru_cache(maxsize=16)
+def _kernels(s: SearchSettings, dtype) -> MarginKernels:
     lin = linearize(s.params)
     n_steps = _checks.n_steps(s.t_final, s.dt)
     tol = jnp.asarray(s.settle.as_array(), dtype)
@@ -405,3 +413,36 @@ def boundary_gradient(theta, settings: SearchSettings, *, n_lines: int = 256, m_
     """
     e = boundary_estimate(theta, settings, n_lines=n_lines, m_grid=m_grid, n_bisect=n_bisect, seed=seed)
     return BoundaryGradient(e.grad, e.se, e.value, e.n_crossings)
+
+
+class BoundaryProblem:
+    """The boundary gradient as a :class:`~ripjax.search.driver.GradientProblem` for
+    :func:`~ripjax.search.driver.run_gradient`: step ``k``'s gradient is :func:`boundary_estimate` on fresh
+    lines (seed ``seed + k``; the "temperature" of step ``k`` is ``k``), its value the lines' caught
+    fraction; ``score`` is the hard fraction of the settings' training states (``n_train``, Sobol seed
+    ``train_seed``), which picks the kept iterate.  ``rollouts`` counts every rollout spent (the estimates'
+    and the scores')."""
+
+    def __init__(self, settings: SearchSettings, *, n_lines: int = 64, m_grid: int = 8, n_bisect: int = 12,
+                 seed: int = 0):
+        _check(np.zeros(4), settings, n_lines, m_grid, n_bisect, seed)
+        self.settings, self.n_lines, self.m_grid, self.n_bisect, self.seed = settings, n_lines, m_grid, n_bisect, seed
+        self.dtype = jnp.result_type(float)
+        self.X = sobol_states(settings.n_train, settings.region, seed=settings.train_seed)
+        self.lin = linearize(settings.params)
+        self.rollouts = 0
+
+    def temperatures(self, k: int, fraction=None):
+        return k
+
+    def value_and_grad(self, theta, k):
+        e = boundary_estimate(np.asarray(theta, np.float64), self.settings, n_lines=self.n_lines, m_grid=self.m_grid,
+                              n_bisect=self.n_bisect, seed=self.seed + int(k))
+        self.rollouts += e.rollouts
+        return jnp.asarray(e.grad, self.dtype), e.value
+
+    def score(self, theta):
+        s = self.settings
+        self.rollouts += len(self.X)
+        K = gain_from_theta(jnp.asarray(theta, self.dtype), s.params, s.box, self.lin)
+        return hard_objective(K, self.X, s), {}
