@@ -33,13 +33,13 @@ from ripjax.search.settings import SearchSettings
 from ripjax.search.space import poles_to_theta
 
 T_FINAL = 1.0
-N_LINES, M_GRID, N_BISECT = 32, 12, 30
+N_LINES, M_GRID, N_BISECT = 32, 12, 24
 H = 1e-4
 """The finite-difference step in theta.  Measured on these lines: at 1e-2 and 2e-3 some lines gain or lose a
 crossing pair inside +/- h (the margin hovers a few 1e-2 below 0 over stretches of some lines); at 5e-4 none
 does, but the one grazing crossing (dt/dtheta ~ -13) is still 5 % off by its curvature; at 1e-4 (25 times
-less central-difference error) every crossing agrees to 1 %.  The bisection's bracket, 1/11/2^30 ~ 1e-10 in
-t, adds ~1e-6 to a difference quotient."""
+less central-difference error) every crossing agrees to 1 %.  The bisection's bracket, 1/11/2^24 ~ 5e-9 in
+t, adds ~3e-5 to a difference quotient."""
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_the_gradient_equals_central_differences_of_the_hard_fraction_on_the_sam
         fd = (plus - minus) / (2 * H)
         # no crossing is born or lost within +/- h on the grid, so both sides measure the same crossings
         assert np.array_equal(np.diff(c_plus, axis=1).sum(axis=1), np.diff(c_minus, axis=1).sum(axis=1))
-        # per line: what is left is the O(h^2) curvature of t_k(theta) (bisection brackets ~1e-11)
+        # per line: what is left is the O(h^2) curvature of t_k(theta) (bisection brackets ~5e-9)
         np.testing.assert_allclose(est.line_grads[:, i], fd, atol=0.05, rtol=0.02)
         # the mean: far inside the estimate's own standard error (~0.1), so a wrong sign, scale or
         # missing crossing would show
