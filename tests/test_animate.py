@@ -23,13 +23,14 @@ def gif(tmp_path_factory, gains):
     path = tmp_path_factory.mktemp("anim") / "a.gif"
     calls = []
     # C1 falls from 0.7 rad, C2 holds (README: boundaries 0.545 and 0.850 rad)
-    animate({"C1": gains["C1"], "C2": gains["C2"]}, [0.0, 0.7, 0.0, 0.0], path, t_final=5.0, fps=2, dpi=40,
-            u_max=10.0, title="test", progress=lambda d, n: calls.append((d, n)))  # 5 s: the suite's usual kernel
-    return path, calls
+    runs = {name: ripjax.simulate(gains[name], [0.0, 0.7, 0.0, 0.0], t_final=5.0, u_max=10.0)  # the usual kernel
+            for name in ("C1", "C2")}
+    animate(runs, path, fps=2, dpi=40, u_max=10.0, title="test", progress=lambda d, n: calls.append((d, n)))
+    return path, calls, runs
 
 
 def test_small_gif_of_two_controllers(gif):
-    path, calls = gif
+    path, calls, _ = gif
     im = Image.open(path)
     assert im.format == "GIF" and im.n_frames == 11 and im.size == (400, 256)
     assert im.info["duration"] == 500  # 2 fps: real time
@@ -38,12 +39,24 @@ def test_small_gif_of_two_controllers(gif):
 
 
 def test_frames_change_over_time(gif):
-    path, _ = gif
+    path, _, _ = gif
     im = Image.open(path)
     first = np.asarray(im.convert("RGB"), dtype=float)
     im.seek(im.n_frames - 1)
     last = np.asarray(im.convert("RGB"), dtype=float)
     assert np.abs(first - last).mean() > 1.0
+
+
+def test_a_trajectory_brings_its_own_verdict(gif):
+    """A Trajectory's fall is its verdict's event_time (one verdict everywhere), not one viz derives; the
+    (x, u) pair of the same run falls at the first sample with |x2| >= pi, within a step of it."""
+    _, _, runs = gif
+    c1 = runs["C1"]
+    assert int(c1.verdict) != ripjax.closed_loop.HELD  # C1 falls from 0.7 rad
+    falls = fall_times(c1.t, runs)
+    assert falls["C2"] is None and falls["C1"] == float(c1.event_time)
+    pair = fall_times(c1.t, {"C1": (c1.x, c1.u)})["C1"]
+    assert abs(pair - float(c1.event_time)) <= 1e-3 + 1e-9
 
 
 def test_render_checks_its_input(tmp_path):

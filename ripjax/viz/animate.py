@@ -13,7 +13,9 @@ Below, shared by all columns, the pendulum angle ``x2(t)`` and the motor voltage
 as time runs (the voltage limit dotted, if any), with the time in the title.  The GIF is written
 with matplotlib's PillowWriter, one frame per ``1/fps`` s of simulated time (real-time playback).
 
-:func:`render_animation` draws given trajectories; :func:`animate` simulates gains and draws them.
+:func:`render_animation` draws given trajectories on a given time grid; :func:`animate` draws
+:func:`ripjax.simulate`'s trajectories on their own grid.  Neither simulates: the caller does (viz draws
+what it is given, issue 19).
 """
 
 from __future__ import annotations
@@ -50,25 +52,29 @@ def frame_indices(t: ArrayLike, fps: float) -> np.ndarray:
 
 
 def _check_runs(t, runs) -> dict:
+    """``{label: (x, u, fall time)}`` of ``runs`` (a :class:`~ripjax.closed_loop.Trajectory` or an ``(x, u)``
+    pair each, see :func:`~ripjax.viz.responses.run_arrays`), their shapes checked against ``t``."""
+    from .responses import run_arrays
+
     if not runs or len(runs) > 3:
         raise ValueError(f"render_animation draws 1 to 3 controllers, got {len(runs)}")
     data = {}
-    for label, (x, u) in runs.items():
-        x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+    for label, run in runs.items():
+        x, u = (np.asarray(a, dtype=float) for a in ((run.x, run.u) if hasattr(run, "event_time") else run))
         if x.shape != (t.size, 4) or u.shape != (t.size,):
             raise ValueError(f"run {label!r}: expected x of shape ({t.size}, 4) and u of shape ({t.size},), "
                              f"got {x.shape} and {u.shape}")
-        data[label] = (x, u)
+        data[label] = run_arrays(run, t)
     return data
 
 
 def fall_times(t: ArrayLike, runs: dict) -> dict:
-    """``{label: time}`` at which each run of ``runs`` (``{label: (x, u)}``) fell (``|x2|`` first reached
-    pi) or blew up, ``None`` where it held: the times :func:`render_animation` marks "fell at t = ..."."""
-    from .responses import run_arrays
-
+    """``{label: time}`` at which each run of ``runs`` (``{label: Trajectory or (x, u)}``) fell or blew up,
+    ``None`` where it held: the times :func:`render_animation` marks "fell at t = ...".  A
+    :class:`~ripjax.closed_loop.Trajectory` brings its own verdict (its ``event_time``); for an ``(x, u)``
+    pair it is the first sample with ``|x2| >= pi`` or a non-finite value."""
     t = np.asarray(t, dtype=float)
-    return {label: run_arrays(run, t)[2] for label, run in _check_runs(t, runs).items()}
+    return {label: fell for label, (_, _, fell) in _check_runs(t, runs).items()}
 
 
 def render_animation(
@@ -83,11 +89,13 @@ def render_animation(
     dpi: int = 80,
     progress: Callable[[int, int], None] | None = None,
 ) -> Path:
-    """Write a GIF of the trajectories ``runs`` (``{label: (x (T, 4), u (T,))}``) on the time grid ``t``.
+    """Write a GIF of the trajectories ``runs`` on the time grid ``t``.
 
     Args:
         t: (T,) uniform time grid (s).
-        runs: one entry per controller (1 to 3 of them, drawn left to right).
+        runs: one entry per controller (1 to 3 of them, drawn left to right): a
+            :class:`~ripjax.closed_loop.Trajectory` (:func:`ripjax.simulate`'s) or an ``(x (T, 4), u (T,))``
+            pair (the rig's trace: its true state and held voltage); see :func:`fall_times` for the fall.
         path: the GIF to write (its folder must exist).
         params: plant parameters (arm length ``r`` and pendulum length ``2L`` set the drawing).
         fps: frames per second of simulated time; the GIF plays in real time.
@@ -104,11 +112,12 @@ def render_animation(
     from .style import controller_color, new_figure
 
     t = np.asarray(t, dtype=float)
-    data = _check_runs(t, runs)
+    checked = _check_runs(t, runs)
+    data = {n: (x, u) for n, (x, u, _) in checked.items()}
+    fallen_at = {n: fell for n, (_, _, fell) in checked.items()}
     frames = frame_indices(t, fps)
     ncol = len(data)
     colors = {n: controller_color(n, i) for i, n in enumerate(data)}
-    fallen_at = fall_times(t, data)
     scene = _Scene(t, data, float(params.r), 2.0 * float(params.L), fallen_at,
                    {n: None if v is None else int(np.argmax(t >= v)) for n, v in fallen_at.items()})
 
@@ -297,25 +306,22 @@ def _draw_frame(scene: _Scene, i: int, artists: dict, traces: dict) -> None:
         fu.set_data(t[j: i + 1], u[j: i + 1])
 
 
-def animate(gains: dict, x0: ArrayLike, path: str | os.PathLike[str], *, params: Params = PAPER_PARAMS,
-            t_final: float = 5.0, dt: float = 1e-3, u_max: float | None = None, fps: float = 25.0, title: str = "",
-            dpi: int = 80, progress: Callable[[int, int], None] | None = None) -> Path:
-    """Simulate each gain of ``gains`` (``{label: K}``) from ``x0`` and write the GIF (see :func:`render_animation`).
+def animate(trajectories: dict, path: str | os.PathLike[str], *, params: Params = PAPER_PARAMS, fps: float = 25.0,
+            u_max: float | None = None, title: str = "", dpi: int = 80,
+            progress: Callable[[int, int], None] | None = None) -> Path:
+    """Write the GIF of ``trajectories`` (``{label: Trajectory}``, from :func:`ripjax.simulate` on one time
+    grid) drawn on their own grid (see :func:`render_animation`); ``u_max``: the limit they ran under, to mark.
 
     Example:
         >>> import ripjax
         >>> from ripjax.viz.animate import animate
         >>> A, B, _, _ = ripjax.linearize()
-        >>> gains = {"C1": ripjax.place(A, B, ripjax.C1), "C2": ripjax.place(A, B, ripjax.C2)}
-        >>> animate(gains, [0, 0.5, 0, 0], "c1_vs_c2.gif", t_final=2.0)  # doctest: +SKIP
+        >>> runs = {name: ripjax.simulate(ripjax.place(A, B, poles), [0, 0.5, 0, 0], t_final=2.0)  # doctest: +SKIP
+        ...         for name, poles in (("C1", ripjax.C1), ("C2", ripjax.C2))}
+        >>> animate(runs, "c1_vs_c2.gif")  # doctest: +SKIP
     """
-    from ..closed_loop import simulate
-
-    runs = {}
-    t = None
-    for name, K in gains.items():
-        tr = simulate(K, x0, params=params, t_final=t_final, dt=dt, u_max=u_max)
-        t = np.asarray(tr.t)
-        runs[name] = (np.asarray(tr.x), np.asarray(tr.u))
-    return render_animation(t, runs, path, params=params, fps=fps, u_max=u_max, title=title, dpi=dpi,
+    if not trajectories:
+        raise ValueError("animate draws 1 to 3 controllers, got 0")
+    t = np.asarray(next(iter(trajectories.values())).t, dtype=float)
+    return render_animation(t, trajectories, path, params=params, fps=fps, u_max=u_max, title=title, dpi=dpi,
                             progress=progress)
