@@ -67,6 +67,7 @@ def main(argv=None) -> int:
     from ripjax.search.checkpoint import write_json_atomic
     from ripjax.search.gradient import SearchSettings, checkpoint_path, run_search
     from ripjax.search.hybrid import run_hybrid
+    from ripjax.search.measures import search_figure_measures
     from ripjax.search.problem import measures
     from ripjax.search.verify import verify_boundary
     from ripjax.viz.search_figures import make_figures, write_table
@@ -159,7 +160,7 @@ def main(argv=None) -> int:
     (sdir / "table.md").write_text(table)
     print(table)
     if args.figures or not all((sdir / f"training_{name}.png").exists() for name in summary):
-        make_figures(summary, sdir)
+        make_figures(summary, search_figure_measures(summary), sdir)  # the search layer computes, viz draws
         print(f"figures in {sdir}")
     return 0
 

@@ -30,7 +30,8 @@ if TYPE_CHECKING:
     from ..metrics import Verdicts
 
 __all__ = ["controller_measures", "plane_categories", "region_categories", "region_plane_axes", "limit_key",
-           "LIMITS", "SWEEP_ANGLES", "REGION_PLANE"]
+           "search_figure_measures", "search_response", "LIMITS", "SWEEP_ANGLES", "REGION_PLANE", "SEARCH_PLANES",
+           "RESPONSE_DEPTHS", "REGION_KEYS", "RESPONSE_LABELS"]
 
 LIMITS = (None, 10.0)
 """The voltage limits every pole set is measured under: none (the paper's model) and 10 V."""
@@ -40,6 +41,20 @@ SWEEP_ANGLES = np.linspace(-1.5, 1.5, 301)
 
 REGION_PLANE = ("x2", "x4", (-math.pi / 2, math.pi / 2), (-10.0, 10.0))
 """The plane of the report's region maps: pendulum angle and rate over the design box, arm at rest."""
+
+
+SEARCH_PLANES = (("x1", "x2", (-math.pi, math.pi), (-math.pi / 2, math.pi / 2)),
+                 ("x2", "x4", (-math.pi / 2, math.pi / 2), (-10.0, 10.0)))
+"""The planes of the search figures' region maps: (horizontal state, vertical state, its range, its range)."""
+
+REGION_KEYS = ("C1", "C2", "gradient")
+"""The methods of a search setting whose region maps the search figures draw."""
+
+RESPONSE_DEPTHS = (1.2, 1.1, 1.0, 0.95, 0.9)
+"""The pendulum starts ``x0 = [0, d, 0, 0]`` (rad) tried, in order, for the search figures' response."""
+
+RESPONSE_LABELS = {"C2": "C2", "gradient": "optimised (gradient)"}
+"""The runs of the search figures' response: the method's key in a setting and its label."""
 
 
 def _linearize_jit(params: Params) -> tuple:
@@ -75,6 +90,44 @@ def plane_categories(gains: dict[str, ArrayLike], plane: tuple, grid: tuple[int,
     xs, ys, x0 = plane_grid(*plane, *grid)
     return xs, ys, {name: region_categories(verdicts(np.asarray(K), x0, u_max=u_max), ys.size, xs.size)
                     for name, K in gains.items()}
+
+
+def search_response(runs: dict) -> tuple[np.ndarray, dict] | None:
+    """``(x0, {label: Trajectory})``: the first start of :data:`RESPONSE_DEPTHS` from which C2 falls
+    (MP >= pi, :func:`ripjax.metrics.max_pendulum_angle`) and the gradient search's gain holds, and both
+    runs from it (:func:`ripjax.simulate`, t_f 5 s, under the setting's ``u_max``), labelled by
+    :data:`RESPONSE_LABELS`; ``None`` if there is no such start.  ``runs``: one setting of the search's
+    summary (``{"C2": record, "gradient": record, ...}``, each record with its gain ``"K"``)."""
+    from ..closed_loop import simulate
+    from ..metrics import FAIL_ANGLE, max_pendulum_angle
+
+    u_max = runs["gradient"]["u_max"]
+    for d in RESPONSE_DEPTHS:
+        x0 = np.array([0.0, d, 0.0, 0.0])
+        c2 = float(max_pendulum_angle(np.asarray(runs["C2"]["K"]), x0, u_max=u_max))
+        opt = float(max_pendulum_angle(np.asarray(runs["gradient"]["K"]), x0, u_max=u_max))
+        if c2 >= FAIL_ANGLE and opt < FAIL_ANGLE:
+            return x0, {label: simulate(np.asarray(runs[key]["K"]), x0, u_max=u_max)
+                        for key, label in RESPONSE_LABELS.items()}
+    return None
+
+
+def search_figure_measures(summary: dict, which: Iterable[str] = ("regions", "response"), *,
+                           grid: tuple[int, int] = (121, 81)) -> dict:
+    """What :func:`ripjax.viz.search_figures.make_figures` draws beyond the search's records, per setting
+    of ``summary`` (``{setting: runs}``): ``"regions"``, ``{(x axis, y axis): (xs, ys, {key: categories})}``
+    over :data:`SEARCH_PLANES` for :data:`REGION_KEYS` (:func:`plane_categories` on a ``grid``), and
+    ``"response"``, :func:`search_response` (``None`` where C2 holds from every start tried)."""
+    out = {}
+    for name, runs in summary.items():
+        m = {}
+        if "regions" in which:
+            m["regions"] = {plane[:2]: plane_categories({key: runs[key]["K"] for key in REGION_KEYS}, plane, grid,
+                                                        u_max=runs["gradient"]["u_max"]) for plane in SEARCH_PLANES}
+        if "response" in which:
+            m["response"] = search_response(runs)
+        out[name] = m
+    return out
 
 
 def region_categories(v: Verdicts, ny: int, nx: int) -> np.ndarray:
@@ -179,3 +232,4 @@ def controller_measures(pole_sets: dict, params: Params, *, limits: Iterable[flo
             by_limit[limit_key(u_max)] = _limit_measures(v, part, k03, d2, d1, settling, u_max, region_points)
         out[name] = {"K": K.tolist(), "by_limit": by_limit}
     return out
+

@@ -2,7 +2,8 @@
 
 * :func:`write_table`: the comparison table of docs/search.md (held and caught shares, reaches);
 * :func:`make_figures`: region maps (caught / held / fell), pole maps with the design box, training
-  curves with the reported iterate, a time response.
+  curves with the reported iterate, a time response; the maps' categories and the response's runs
+  are computed by :func:`ripjax.search.measures.search_figure_measures` and passed in (viz draws).
 
 ``summary`` is ``{setting: runs}``, ``runs`` ``{"C1" | "C2" | "random" | "cmaes" | "gradient": record}``
 as the search writes them; any setting name works (``unsaturated``, ``u_max_10``, ``caught``,
@@ -11,16 +12,13 @@ as the search writes them; any setting name works (``unsaturated``, ``u_max_10``
 
 from __future__ import annotations
 
-import math
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..closed_loop import simulate
-from ..metrics import FAIL_ANGLE, max_pendulum_angle
-from ..search.measures import plane_categories
+from ..search.measures import RESPONSE_LABELS, SEARCH_PLANES
 from ..search.space import DEFAULT_BOX
 from .regions import plot_region_maps
 from .responses import plot_responses
@@ -42,9 +40,9 @@ _MARKS = {"C1": ("o", "tab:blue", 13), "C2": ("s", "black", 11), "mp_optimal": (
           "random": ("v", "tab:gray", 9),
           "cmaes": ("^", "tab:orange", 8), "gradient": ("*", "tab:purple", 11)}
 
-PLANES = [("x1", "x2", (-math.pi, math.pi), (-math.pi / 2, math.pi / 2)),
-          ("x2", "x4", (-math.pi / 2, math.pi / 2), (-10.0, 10.0))]
-"""The planes of the region maps: (horizontal state, vertical state, its range, its range)."""
+PLANES = list(SEARCH_PLANES)
+"""The planes of the region maps: (horizontal state, vertical state, its range, its range)
+(:data:`ripjax.search.measures.SEARCH_PLANES`)."""
 
 
 def setting_title(name: str, u_max: float | None = None) -> str:
@@ -122,34 +120,33 @@ def _u_max(runs: dict):
     return runs["gradient"]["u_max"]
 
 
-def make_figures(summary: dict, out_dir: str | os.PathLike[str],
-                 which: Iterable[str] = ("regions", "poles", "training", "response"), *,
-                 grid: tuple[int, int] = (121, 81)) -> list:
-    """Write the figures of every setting into ``out_dir``; returns the paths written."""
+def make_figures(summary: dict, measures: dict, out_dir: str | os.PathLike[str],
+                 which: Iterable[str] = ("regions", "poles", "training", "response")) -> list:
+    """Write the figures of every setting into ``out_dir``; returns the paths written.
+
+    ``measures``: :func:`ripjax.search.measures.search_figure_measures` of ``summary`` (the region maps'
+    categories and the response's runs, ``{setting: {"regions": ..., "response": ...}}``), needed for
+    the ``"regions"`` and ``"response"`` figures; a setting whose response is ``None`` gets none.
+    """
     out_dir = Path(out_dir)
     written = []
     for name, runs in summary.items():
         if "regions" in which:
-            written += _region_figures(runs, name, out_dir, grid)
+            written += _region_figures(runs, name, out_dir, measures[name]["regions"])
         if "poles" in which:
             written.append(save(pole_figure(runs, name), out_dir / f"poles_{name}.png"))
         if "training" in which:
             written.append(save(training_figure(runs, name), out_dir / f"training_{name}.png"))
-        if "response" in which:
-            resp = _response_figure(runs, name, out_dir)
-            if resp is not None:
-                written.append(resp)
+        if "response" in which and measures[name]["response"] is not None:
+            written.append(_response_figure(runs, name, out_dir, measures[name]["response"]))
     return written
 
 
-def _region_figures(runs, name, out_dir, grid) -> list:
+def _region_figures(runs, name, out_dir, regions: dict) -> list:
     u_max = _u_max(runs)
     written = []
-    keys = ("C1", "C2", "gradient")
-    for plane in PLANES:
-        ax_x, ax_y = plane[:2]
-        xs, ys, cats = plane_categories({key: runs[key]["K"] for key in keys}, plane, grid, u_max=u_max)
-        panels = {_LABEL[key]: (cats[key], _complex(runs[key]["poles"])) for key in keys}
+    for (ax_x, ax_y), (xs, ys, cats) in regions.items():
+        panels = {_LABEL[key]: (cats[key], _complex(runs[key]["poles"])) for key in cats}
         fig = plot_region_maps(xs, ys, panels, ax_x, ax_y,
                                title=f"Outcome over the ({ax_x}(0), {ax_y}(0)) plane, other states 0 "
                                      f"({setting_title(name, u_max)})")
@@ -256,26 +253,12 @@ def training_figure(runs: dict, name: str) -> Figure:
     return fig
 
 
-def _response_figure(runs, name, out_dir):
+def _response_figure(runs, name, out_dir, response: tuple):
+    """The response of :func:`ripjax.search.measures.search_response` (``(x0, {label: Trajectory})``)."""
     u_max = _u_max(runs)
-    start = _uncaught_by_c2(runs, u_max)
-    if start is None:
-        return None
-    trajs, t = {}, None
-    for label, key in (("C2", "C2"), ("optimised (gradient)", "gradient")):
-        tr = simulate(np.asarray(runs[key]["K"]), start, u_max=u_max)
-        t = np.asarray(tr.t)
-        trajs[label] = [tr]
+    start, trajectories = response
+    trajs = {label: [trajectories[label]] for label in RESPONSE_LABELS.values()}
+    t = np.asarray(trajectories[RESPONSE_LABELS["gradient"]].t)
     title = f"C2 falls, the optimised poles hold ({setting_title(name, u_max)})"
     start_text = f"x(0) = [{', '.join(f'{v:g}' for v in start)}]"
     return save(plot_responses(t, trajs, [start_text], title=title, u_max=u_max), out_dir / f"response_{name}.png")
-
-
-def _uncaught_by_c2(runs, u_max):
-    for d in (1.2, 1.1, 1.0, 0.95, 0.9):
-        x0 = np.array([0.0, d, 0.0, 0.0])
-        c2 = float(max_pendulum_angle(np.asarray(runs["C2"]["K"]), x0, u_max=u_max))
-        opt = float(max_pendulum_angle(np.asarray(runs["gradient"]["K"]), x0, u_max=u_max))
-        if c2 >= FAIL_ANGLE and opt < FAIL_ANGLE:
-            return x0
-    return None
