@@ -4,7 +4,7 @@
     python experiments/reproduce_paper.py --out DIR
 
 Runs in float64 (chosen here, at the entry point) and calls
-:func:`ripjax.viz.paper_figures.write_reproduction`, as ``ripjax reproduce`` does (the command also
+:func:`ripjax.cli.reproduce.write_reproduction`, as ``ripjax reproduce`` does (the command also
 writes ``run.json`` and ``params.toml`` beside the results).
 """
 
@@ -20,7 +20,7 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from ripjax.viz.paper_figures import write_reproduction
+    from ripjax.cli.reproduce import write_reproduction
 
     summary = write_reproduction(args.out, progress=lambda msg: print(f"- {msg}", flush=True))
     agree = [c["agrees"] for c in summary["claims"] if c["agrees"] is not None]

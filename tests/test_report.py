@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from ripjax import PAPER_PARAMS
 from ripjax.search.measures import REGION_PLANE, controller_measures
 from ripjax.viz import report as report_module
+from ripjax.cli.report import make_report
 from ripjax.viz.report import build_report, check_reproduction_dir
 from ripjax.viz.screenshot import find_chromium, page_width, screenshot
 
@@ -79,8 +80,19 @@ SMALL = dict(reach_resolution=0.05, n_box=64, region_points=(9, 7))
 
 
 @pytest.fixture(scope="module")
-def page(tmp_path_factory, repro, optimized):
-    path = build_report(tmp_path_factory.mktemp("r"), reproduction_dir=repro, optimized_path=optimized, **SMALL)
+def measured(optimized):
+    """The search layer's measures of C1, C2 and the two sets (what ``ripjax report`` passes to viz)."""
+    from ripjax.search.measures import report_measures
+    from ripjax.viz.recorded import load_optimized_sets
+
+    return report_measures(load_optimized_sets(optimized), PAPER_PARAMS, resolution=SMALL["reach_resolution"],
+                           n_box=SMALL["n_box"], region_points=SMALL["region_points"])
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory, repro, optimized, measured):
+    path = build_report(tmp_path_factory.mktemp("r"), reproduction_dir=repro, optimized=measured,
+                        optimized_path=optimized)
     return path.read_text()
 
 
@@ -162,7 +174,7 @@ def test_region_categories_of_the_report_match_verdicts():
 
 
 def test_missing_explicit_file_says_how_to_make_one(tmp_path, repro):
-    page = build_report(tmp_path / "r", reproduction_dir=repro, optimized_path=tmp_path / "none.json").read_text()
+    page = make_report(tmp_path / "r", reproduction_dir=repro, optimized_path=tmp_path / "none.json").read_text()
     assert len(_images(page)) == 2
     assert "none.json" in page and "does not exist" in page and "ripjax optimize --init C2" in page
     assert "experiments/optimize_poles.py" not in page
@@ -171,12 +183,12 @@ def test_missing_explicit_file_says_how_to_make_one(tmp_path, repro):
 def test_outside_the_checkout_the_packaged_sets_are_used(tmp_path, repro, optimized, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no results/optimized_poles.json here
     monkeypatch.setattr(report_module, "packaged_optimized_path", lambda: optimized)
-    page = build_report(tmp_path / "r", reproduction_dir=repro, **SMALL).read_text()
+    page = make_report(tmp_path / "r", reproduction_dir=repro, **SMALL).read_text()
     section = _section(page, "Optimised poles")
     assert "results/optimized_poles.json</code> does not exist here" in section
     assert "shipped with ripjax" in section and "<b>optimized:caught_u_max_10</b>" in section
     monkeypatch.setattr(report_module, "packaged_optimized_path", lambda: None)
-    page = build_report(tmp_path / "r2", reproduction_dir=repro).read_text()
+    page = make_report(tmp_path / "r2", reproduction_dir=repro).read_text()
     assert "this installation ships no optimised sets" in page and "ripjax optimize" in page
 
 
@@ -185,9 +197,25 @@ def test_report_reads_a_single_ripjax_optimize_result(tmp_path, repro):
     single.write_text(json.dumps({"method": "gradient", "poles": [[-3, 0], [-2.5, 0], [-4, 2], [-4, -2]],
                                   "K": [0, 0, 0, 0], "u_max": None, "theta": [1, 2],
                                   "measures": {"fraction": 0.53125, "reach_x2": 0.9008}}))
-    page = build_report(tmp_path / "r", reproduction_dir=repro, optimized_path=single, **SMALL)
+    page = make_report(tmp_path / "r", reproduction_dir=repro, optimized_path=single, **SMALL)
     section = page.read_text().split("<h2>Optimised poles</h2>")[1]
     assert "<b>optimized</b>" in section and "<td>0.531</td>" in section and "theta" not in section
+
+
+def test_the_page_draws_the_measures_it_is_given(tmp_path, repro, optimized, measured, page):
+    """viz computes nothing (issue 19): sets found without their measures is a clear error; the measures
+    are drawn as given (a changed number shows on the page, in place of the measured one)."""
+    import copy
+
+    with pytest.raises(ValueError, match="need their measures: pass optimized=ripjax.search.measures.report_measures"):
+        build_report(tmp_path / "r", reproduction_dir=repro, optimized_path=optimized)
+    c1 = copy.deepcopy(measured.measures["C1"])  # C1 alone: fewer figures to draw
+    mp = c1["by_limit"]["none"]["mp_x1_1.0_rad"]
+    c1["by_limit"]["none"]["mp_x1_1.0_rad"] = 1.23456
+    changed = measured._replace(sets={"C1": measured.sets["C1"]}, entries={}, measures={"C1": c1})
+    assert f"<td class='num'>{mp:.4f}</td>" in page and mp != pytest.approx(1.23456, abs=1e-3)
+    drawn = build_report(tmp_path / "r", reproduction_dir=repro, optimized=changed, optimized_path=optimized)
+    assert "<td class='num'>1.2346</td>" in drawn.read_text()
 
 
 def test_check_reproduction_dir(tmp_path, repro):

@@ -12,6 +12,9 @@ from .output import OutputFolder, check_out_folder, command_line, png_metadata, 
 
 if TYPE_CHECKING:
     import argparse
+    from collections.abc import Callable
+
+    from ..params import Params
 
 NAME = "report"
 HELP = "one self-contained HTML report of the reproduction and the optimised poles"
@@ -51,8 +54,60 @@ def _inside(inner, outer) -> bool:
     return a == b or b in a.parents
 
 
+def make_report(out_dir: str | os.PathLike[str], *, reproduction_dir: str | os.PathLike[str] | None = None,
+                optimized_path: str | os.PathLike[str] | None = None, params: Params | None = None,
+                gif: str | os.PathLike[str] | None = None, progress: Callable[[str], None] | None = None,
+                command: str = "", reach_resolution: float = 1e-3, n_box: int = 1024,
+                region_points: tuple[int, int] = (49, 33)) -> Path:
+    """Write ``out_dir/report.html`` and return its path: what ``ripjax report`` does.  The paper layer
+    computes the reproduction (if none is given), the search layer the measures
+    (:func:`ripjax.search.measures.report_measures`), viz draws the page
+    (:func:`ripjax.viz.report.build_report`).
+
+    Args:
+        out_dir: folder for the report (created if missing).
+        reproduction_dir: a folder from ``ripjax reproduce`` to reuse; ``None`` runs
+            :func:`ripjax.cli.reproduce.write_reproduction` into ``out_dir/reproduction`` first.
+        optimized_path: optimisation results (see :func:`ripjax.viz.report.optimized_source`).
+        params: plant for the optimised-poles measures; by default the reproduction's own parameters.
+        gif: an animation (from ``ripjax animate``) to embed, or ``None``.
+        progress: called with a short message before each step.
+        command: the command line to print in the footer.
+        reach_resolution: grid spacing (rad) of the pendulum-axis reach of the pole sets.
+        n_box: Sobol starts in the design box for the held / caught shares.
+        region_points: ``(nx, ny)`` of the region maps' grid.
+    """
+    from ..params import Params
+    from ..search.measures import report_measures
+    from ..viz.recorded import load_optimized_sets
+    from ..viz.report import build_report, check_reproduction_dir, optimized_source
+    from .reproduce import write_reproduction
+
+    step = progress or (lambda msg: None)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if reproduction_dir is None:
+        rep = out / "reproduction"
+        step("reproduction (both experiments, Figs. 11-14)")
+        write_reproduction(rep, params=params, progress=step)
+    else:
+        rep = check_reproduction_dir(reproduction_dir)
+    summary = json.loads((rep / "summary.json").read_text())
+    if params is None:
+        params = Params(**summary["params"])
+    step("tables")
+    opt_path, source = optimized_source(optimized_path)
+    measured = None
+    if source is not None:
+        measured = report_measures(load_optimized_sets(opt_path), params, resolution=reach_resolution, n_box=n_box,
+                                   region_points=region_points, t_final=summary.get("t_final", 5.0),
+                                   dt=summary.get("dt", 1e-3), step=step)
+    return build_report(out, reproduction_dir=rep, optimized=measured, optimized_path=optimized_path, gif=gif,
+                        progress=step, command=command)
+
+
 def run(args: argparse.Namespace) -> int:
-    from ..viz.report import build_report, check_reproduction_dir
+    from ..viz.report import check_reproduction_dir
 
     params = load_params(args) if args.params is not None else None  # None: the reproduction's own
     if args.from_dir is not None:
@@ -73,8 +128,8 @@ def run(args: argparse.Namespace) -> int:
         from .feedback import Steps
 
         with Steps(args, "report") as steps, out.library_writes() as where:
-            build_report(where, reproduction_dir=args.from_dir, optimized_path=optimized, params=params, gif=args.gif,
-                         progress=steps.next, command=command_line(args))
+            make_report(where, reproduction_dir=args.from_dir, optimized_path=optimized, params=params, gif=args.gif,
+                        progress=steps.next, command=command_line(args))
         page = out.path("report.html")
         html = page.read_text()
         if str(where) in html:  # the page names the folder it was built in: name the final one

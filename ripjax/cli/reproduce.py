@@ -1,5 +1,5 @@
 """``ripjax reproduce``: the paper's two experiments, tables and Figs. 11-14
-(:func:`ripjax.viz.paper_figures.write_reproduction`), with the run's record beside them."""
+(:func:`write_reproduction`), with the run's record beside them."""
 
 from __future__ import annotations
 
@@ -11,6 +11,9 @@ from .output import OutputFolder, check_out_folder, png_metadata, progress_bar, 
 if TYPE_CHECKING:
     import argparse
     import os
+    from collections.abc import Callable
+
+    from ..params import Params
 
 NAME = "reproduce"
 HELP = "reproduce the paper's experiments, tables and Figs. 11-14"
@@ -20,7 +23,24 @@ writes the MP tables (CSV), Figs. 11-14 (PNG), the linearisation check, paper_vs
 summary.json, run.json and params.toml."""
 
 SETTINGS = {"t_final": 5.0, "dt": 1e-3, "u_max": None}
-"""The paper's closed loop, as :func:`ripjax.viz.paper_figures.write_reproduction` runs it by default."""
+"""The paper's closed loop, as :func:`write_reproduction` runs it by default."""
+
+
+def write_reproduction(out_dir: str | os.PathLike[str], *, params: Params | None = None, dt: float = 1e-3,
+                       t_final: float = 5.0, progress: Callable[[str], None] | None = None) -> dict:
+    """The paper's reproduction into ``out_dir``: the paper layer computes it and writes its data
+    (:func:`ripjax.paper.reproduce.reproduce`), viz draws Figs. 11-14 from it
+    (:func:`ripjax.viz.paper_figures.write_figures`).  ``params``: Table 1's by default.
+
+    ``progress(message)`` is called before each of six steps.  Returns the record written as
+    ``summary.json`` (see :meth:`ripjax.paper.reproduce.Reproduction.summary`).
+    """
+    from ..paper.reproduce import reproduce
+    from ..params import PAPER_PARAMS
+    from ..viz.paper_figures import write_figures
+
+    return reproduce(out_dir, params=PAPER_PARAMS if params is None else params, dt=dt, t_final=t_final,
+                     progress=progress, figures=write_figures)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -71,7 +91,6 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from ..viz.paper_figures import write_reproduction
     from .controllers import pole_sets
 
     params = load_params(args)

@@ -10,8 +10,8 @@ writes its data files into a folder:
 * ``paper_vs_ripjax.md``: the claim records rendered as a Markdown table (for reading; nothing parses it).
 
 This layer draws nothing: Figs. 11-14 are drawn from a :class:`Reproduction` by
-:mod:`ripjax.viz.paper_figures`, whose ``write_reproduction(out_dir)`` writes data and figures (what
-``ripjax reproduce`` does).
+:mod:`ripjax.viz.paper_figures`; ``ripjax.cli.reproduce.write_reproduction`` writes data and figures
+(what ``ripjax reproduce`` does).
 """
 
 from __future__ import annotations
@@ -409,7 +409,7 @@ def reproduce(out_dir: str | os.PathLike[str], *, params: Params = PAPER_PARAMS,
     """Compute the reproduction, write its data files into ``out_dir`` and return ``summary.json``'s record.
 
     ``figures``: a callable ``figures(reproduction, out_dir)`` run after the data are written, or
-    ``None`` for the data only.  :func:`ripjax.viz.paper_figures.write_reproduction` passes
+    ``None`` for the data only.  ``ripjax.cli.reproduce.write_reproduction`` passes
     :func:`ripjax.viz.paper_figures.write_figures` (data and Figs. 11-14: what ``ripjax reproduce`` runs);
     the paper layer itself never imports :mod:`ripjax.viz`.
     """

@@ -16,7 +16,7 @@ figures' pendulum starts) and :data:`REGION_PLANE` (the region maps' plane, a
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from ..metrics import Verdicts
 
 __all__ = ["controller_measures", "plane_categories", "region_categories", "region_plane_axes", "limit_key",
-           "search_figure_measures", "search_response", "LIMITS", "SWEEP_ANGLES", "REGION_PLANE", "SEARCH_PLANES",
+           "search_figure_measures", "search_response", "report_measures", "ReportMeasures", "LIMITS", "SWEEP_ANGLES", "REGION_PLANE", "SEARCH_PLANES",
            "RESPONSE_DEPTHS", "REGION_KEYS", "RESPONSE_LABELS"]
 
 LIMITS = (None, 10.0)
@@ -233,3 +233,33 @@ def controller_measures(pole_sets: dict, params: Params, *, limits: Iterable[flo
         out[name] = {"K": K.tolist(), "by_limit": by_limit}
     return out
 
+
+class ReportMeasures(NamedTuple):
+    """What the report's optimised-poles section draws (:func:`report_measures`; viz draws, issue 19)."""
+
+    sets: dict
+    """``{name: entry}``: C1, C2 (``{"poles", "u_max": None}``) and the optimised sets, in the page's order"""
+    entries: dict
+    """the optimised sets alone, as read (what the optimiser recorded beside each)"""
+    measures: dict
+    """:func:`controller_measures` of every set of :attr:`sets`"""
+    resolution: float
+    n_box: int
+    region_points: tuple[int, int]
+    t_final: float
+    dt: float
+
+
+def report_measures(entries: dict, params: Params, *, resolution: float = 1e-3, n_box: int = 1024,
+                    region_points: tuple[int, int] = (49, 33), t_final: float = 5.0, dt: float = 1e-3,
+                    step: Callable[[str], None] | None = None) -> ReportMeasures:
+    """The measures of C1, C2 and the optimised sets ``entries`` (``{name: {"poles", "u_max", ...}}``, as
+    :func:`ripjax.viz.recorded.load_optimized_sets` reads them) for :func:`ripjax.viz.report.build_report`:
+    :func:`controller_measures` with these settings, and the settings themselves (the page states them)."""
+    from ..place import C1, C2
+
+    sets = {"C1": {"poles": C1, "u_max": None}, "C2": {"poles": C2, "u_max": None}}
+    sets.update(entries)
+    measures = controller_measures({n: e["poles"] for n, e in sets.items()}, params, resolution=resolution,
+                                   n_box=n_box, region_points=region_points, t_final=t_final, dt=dt, step=step)
+    return ReportMeasures(sets, entries, measures, resolution, n_box, tuple(region_points), t_final, dt)

@@ -2,7 +2,7 @@
 
 The public face (each name imported on first use; importing it chooses no Matplotlib backend): the
 region maps and MP curves of :mod:`~ripjax.viz.plots`, the paper's figures
-(:func:`~ripjax.viz.paper_figures.write_reproduction`), the animation (:mod:`~ripjax.viz.animate`),
+(:func:`~ripjax.viz.paper_figures.write_figures`), the animation (:mod:`~ripjax.viz.animate`),
 :func:`~ripjax.viz.report.build_report` and the search figures
 (:func:`~ripjax.viz.search_figures.make_figures`, :func:`~ripjax.viz.search_figures.write_table`).
 Anything else is imported from its module.
@@ -15,7 +15,7 @@ _NAMES = {
     **dict.fromkeys(["plot_mp_sweep", "plot_mp_lines"], "mp_plots"),
     **dict.fromkeys(["plot_responses"], "responses"),
     **dict.fromkeys(["plot_region_map", "plot_region_maps", "outcome_categories", "OUTCOME_LABELS"], "regions"),
-    **dict.fromkeys(["write_figures", "write_reproduction"], "paper_figures"),
+    **dict.fromkeys(["write_figures"], "paper_figures"),
     **dict.fromkeys(["render_animation"], "animate"),
     **dict.fromkeys(["build_report"], "report"),
     **dict.fromkeys(["make_figures", "write_table"], "search_figures"),

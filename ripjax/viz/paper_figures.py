@@ -1,8 +1,9 @@
-"""Figs. 11-14 of the paper drawn from a :class:`ripjax.paper.reproduce.Reproduction`, and the whole
-reproduction into a folder (data and figures).
+"""Figs. 11-14 of the paper drawn from a :class:`ripjax.paper.reproduce.Reproduction` (computed by the paper
+layer and passed in: viz draws, issue 19).
 
-``write_reproduction(out_dir)`` is what ``ripjax reproduce`` does: :func:`ripjax.paper.reproduce.compute_reproduction`,
-:func:`ripjax.paper.reproduce.write_data` (CSV, ``summary.json``, ``paper_vs_ripjax.md``) and :func:`write_figures`:
+``ripjax reproduce`` (:func:`ripjax.cli.reproduce.write_reproduction`) runs
+:func:`ripjax.paper.reproduce.reproduce` with ``figures=`` :func:`write_figures`: the data files (CSV,
+``summary.json``, ``paper_vs_ripjax.md``) and
 
 * ``fig11_mp_arm.png``, ``fig13_mp_pendulum.png``: MP against the start (experiments 1 and 2);
 * ``fig12_response_arm.png``, ``fig14_response_pendulum.png``: the responses from 0.3 and 0.6 rad.
@@ -13,19 +14,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..paper.reproduce import RESPONSE_STARTS, Reproduction, reproduce
-from ..params import PAPER_PARAMS, Params
+from ..paper.reproduce import RESPONSE_STARTS, Reproduction
 from .mp_plots import plot_mp_sweep
 from .responses import plot_responses
 from .style import save
 
 if TYPE_CHECKING:
     import os
-    from collections.abc import Callable
-
     from matplotlib.figure import Figure
 
-__all__ = ["FIGURE_FILES", "mp_figure", "response_figure", "write_figures", "write_reproduction"]
+__all__ = ["FIGURE_FILES", "mp_figure", "response_figure", "write_figures"]
 
 FIGURE_FILES = {
     "fig11_mp_arm.png": "Fig. 11: MP against the initial arm angle (experiment 1)",
@@ -70,13 +68,3 @@ def write_figures(rep: Reproduction, out_dir: str | os.PathLike[str]) -> list:
         save(mp_figure(rep, 2), out / "fig13_mp_pendulum.png"),
         save(response_figure(rep, 2), out / "fig14_response_pendulum.png"),
     ]
-
-
-def write_reproduction(out_dir: str | os.PathLike[str], *, params: Params = PAPER_PARAMS, dt: float = 1e-3,
-                       t_final: float = 5.0, progress: Callable[[str], None] | None = None) -> dict:
-    """The paper's reproduction into ``out_dir``: data files and Figs. 11-14 (``ripjax reproduce``).
-
-    ``progress(message)`` is called before each of six steps.  Returns the record written as
-    ``summary.json`` (see :meth:`ripjax.paper.reproduce.Reproduction.summary`).
-    """
-    return reproduce(out_dir, params=params, dt=dt, t_final=t_final, progress=progress, figures=write_figures)

@@ -4,16 +4,19 @@
 external resources), rendered with :class:`string.Template` from the files under
 ``ripjax/viz/templates/`` and from data only:
 
-* a reproduction folder written by ``ripjax reproduce`` (:func:`ripjax.viz.paper_figures.write_reproduction`):
-  ``summary.json`` (its claim records and linearisation records) and Figs. 11-14, reused or made on
-  the spot;
+* a reproduction folder written by ``ripjax reproduce`` (:func:`ripjax.cli.reproduce.write_reproduction`):
+  ``summary.json`` (its claim records and linearisation records) and Figs. 11-14;
 * optimised pole sets: ``results/optimized_poles.json`` if present, else the sets shipped with ripjax
-  (``ripjax/data/optimized_poles.json``), or a file given explicitly.  Every set is measured beside C1
-  and C2 without and with a 10 V limit (:func:`ripjax.search.measures.controller_measures`; the page
-  draws what it returns): held and caught shares of a Sobol sample of the design box, reaches for both
-  criteria, peak voltage, arm travel and settling from a pendulum start of 0.3 rad; region maps
-  (caught / held / fell) and MP against the pendulum start as figures;
+  (``ripjax/data/optimized_poles.json``), or a file given explicitly (:func:`optimized_source`), and
+  their measures beside C1 and C2 without and with a 10 V limit, computed by the search layer and passed
+  in (:func:`ripjax.search.measures.report_measures`; the page draws them): held and caught shares of a
+  Sobol sample of the design box, reaches for both criteria, peak voltage, arm travel and settling from
+  a pendulum start of 0.3 rad; region maps (caught / held / fell) and MP against the pendulum start as
+  figures;
 * optionally an animation GIF from ``ripjax animate``.
+
+This module computes nothing (issue 19): :func:`ripjax.cli.report.make_report` (what ``ripjax report``
+runs) makes the reproduction if asked, measures the sets and calls :func:`build_report`.
 """
 
 from __future__ import annotations
@@ -24,22 +27,24 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..params import PARAM_UNITS, Params
+from ..params import PARAM_UNITS
 from ..poles import packaged_optimized_path
-from ..search.measures import LIMITS, REGION_PLANE, SWEEP_ANGLES, controller_measures, limit_key, region_plane_axes
+from ..search.measures import LIMITS, REGION_PLANE, SWEEP_ANGLES, limit_key, region_plane_axes
 from ._html import Html, html_figure, html_table, page_template, png_bytes
 from .mp_plots import plot_mp_panels
-from .recorded import load_optimized_sets, recorded_table
+from .recorded import recorded_table
 
 if TYPE_CHECKING:
     import os
     from collections.abc import Callable
 
-__all__ = ["build_report", "check_reproduction_dir", "limit_text", "recorded_table", "plot_mp_panels",
-           "packaged_optimized_path", "REPRODUCTION_FILES"]
+    from ..search.measures import ReportMeasures
+
+__all__ = ["build_report", "check_reproduction_dir", "optimized_source", "limit_text", "recorded_table",
+           "plot_mp_panels", "packaged_optimized_path", "REPRODUCTION_FILES"]
 """The report's own names and, for the callers that import them from here, those of its parts:
-``recorded.py``, ``mp_plots.py``.  What it measures of each pole set is computed by
-:mod:`ripjax.search.measures` (``controller_measures``, ``LIMITS``, ``SWEEP_ANGLES``, ``REGION_PLANE``)."""
+``recorded.py``, ``mp_plots.py``.  What it shows of each pole set is computed by
+:mod:`ripjax.search.measures` (``report_measures``, ``LIMITS``, ``SWEEP_ANGLES``, ``REGION_PLANE``)."""
 
 REPRODUCTION_FILES = ("summary.json", "paper_vs_ripjax.md", "linearization_check.csv")
 """The files a reproduction folder must hold for the report."""
@@ -148,42 +153,52 @@ def _optimized_figures(sets: dict, measures: dict, limits) -> tuple:
     return "".join(regions), "".join(sweeps)
 
 
-def _optimized_section(opt_path, explicit: bool, params: Params, *, resolution: float, n_box: int, region_points,
-                       t_final: float, dt: float, step) -> str:
-    from ..place import C1, C2
+def optimized_source(optimized_path: str | os.PathLike[str] | None = None) -> tuple[Path, str | None]:
+    """``(file, sentence)``: the file of optimised sets the page shows and the page's sentence on where they
+    come from; ``sentence`` is ``None`` when there are none (then ``file`` is the one the page names).
+
+    ``None`` looks for ``results/optimized_poles.json`` and falls back to the sets shipped with ripjax;
+    an explicit file is used only if it exists."""
+    from ..poles import DEFAULT_OPTIMIZED_PATH
+
+    explicit = optimized_path is not None
+    opt_path = Path(DEFAULT_OPTIMIZED_PATH if optimized_path is None else optimized_path)
+    packaged = packaged_optimized_path()
+    if opt_path.is_file():
+        return opt_path, f"From <code>{html.escape(str(opt_path))}</code>."
+    if not explicit and packaged is not None:
+        return packaged, (f"<code>{html.escape(str(opt_path))}</code> does not exist here, so these are the "
+                          "optimised sets shipped with ripjax (<code>ripjax/data/optimized_poles.json</code>).")
+    return opt_path, None
+
+
+def _optimized_section(optimized_path, measured: ReportMeasures | None, step) -> str:
     from ..states import DEFAULT_REGION
 
-    packaged = packaged_optimized_path()
-    source = None
-    if opt_path.is_file():
-        source = f"From <code>{html.escape(str(opt_path))}</code>."
-    elif not explicit and packaged is not None:
-        source = (f"<code>{html.escape(str(opt_path))}</code> does not exist here, so these are the optimised sets "
-                  f"shipped with ripjax (<code>ripjax/data/optimized_poles.json</code>).")
-        opt_path = packaged
+    opt_path, source = optimized_source(optimized_path)
     if source is None:
         return page_template("no_optimized.html").substitute(
             where=html.escape(str(opt_path)),
-            packaged="" if explicit else " and this installation ships no optimised sets")
-    entries = load_optimized_sets(opt_path)
-    sets = {"C1": {"poles": C1, "u_max": None}, "C2": {"poles": C2, "u_max": None}}
-    sets.update(entries)
-    measures = controller_measures({n: e["poles"] for n, e in sets.items()}, params, resolution=resolution,
-                                   n_box=n_box, region_points=region_points, t_final=t_final, dt=dt, step=step)
+            packaged="" if optimized_path is not None else " and this installation ships no optimised sets")
+    if measured is None:
+        raise ValueError(f"the optimised sets of {opt_path} need their measures: pass "
+                         "optimized=ripjax.search.measures.report_measures(...)")
+    sets, entries, measures = measured.sets, measured.entries, measured.measures
     recorded = recorded_table(entries) if entries else ""
     step("region maps and MP figures")
     region_figs, sweep_figs = _optimized_figures(sets, measures, LIMITS)
     box = ", ".join(f"{a} ∈ [{lo:.3g}, {hi:.3g}]" for a, lo, hi in
                     zip(("x1", "x2", "x3", "x4"), DEFAULT_REGION.lower, DEFAULT_REGION.upper, strict=True))
     ax_x, ax_y, xr, yr = REGION_PLANE
+    region_points = measured.region_points
     return page_template("optimized.html").substitute(
-        source=source, t_final=f"{t_final:g}", dt=f"{dt:g}",
+        source=source, t_final=f"{measured.t_final:g}", dt=f"{measured.dt:g}",
         pole_sets_table=_pole_sets_table(sets, measures),
         recorded=("<h3>As recorded by the optimiser</h3><p class='legend'>What the optimiser measured on its own "
                   "sample when it made each set (the tables below measure every set again, the same way).</p>"
                   f"<div class='scroll'>{recorded}</div>") if recorded else "",
-        measure_tables=_measure_tables(measures, LIMITS), n_box=n_box, box=html.escape(box),
-        resolution=f"{resolution:g}", x1_max="3.14",
+        measure_tables=_measure_tables(measures, LIMITS), n_box=measured.n_box, box=html.escape(box),
+        resolution=f"{measured.resolution:g}", x1_max="3.14",
         region_note=html.escape(f"Each panel: a {region_points[0]} × {region_points[1]} grid of starts over "
                                 f"{ax_x}(0) ∈ [{xr[0]:.3g}, {xr[1]:.3g}] rad and "
                                 f"{ax_y}(0) ∈ [{yr[0]:.3g}, {yr[1]:.3g}] "
@@ -243,53 +258,37 @@ def _linearization_parts(lin: dict) -> dict:
             "linearization_table": html_table(["entry", "paper", "ripjax", "match", "note"], rows)}
 
 
-def build_report(out_dir: str | os.PathLike[str], *, reproduction_dir: str | os.PathLike[str] | None = None,
-                 optimized_path: str | os.PathLike[str] | None = None, params: Params | None = None,
+def build_report(out_dir: str | os.PathLike[str], *, reproduction_dir: str | os.PathLike[str],
+                 optimized: ReportMeasures | None = None, optimized_path: str | os.PathLike[str] | None = None,
                  gif: str | os.PathLike[str] | None = None, progress: Callable[[str], None] | None = None,
-                 command: str = "", reach_resolution: float = 1e-3, n_box: int = 1024,
-                 region_points: tuple[int, int] = (49, 33)) -> Path:
-    """Write ``out_dir/report.html`` and return its path.
+                 command: str = "") -> Path:
+    """Write ``out_dir/report.html`` from what is given and return its path (it computes nothing; for the
+    whole command, reproduction and measures included, see :func:`ripjax.cli.report.make_report`).
 
     Args:
         out_dir: folder for the report (created if missing).
-        reproduction_dir: a folder from ``ripjax reproduce`` to reuse; ``None`` runs
-            :func:`ripjax.viz.paper_figures.write_reproduction` into ``out_dir/reproduction`` first.
+        reproduction_dir: a folder from ``ripjax reproduce`` (:func:`check_reproduction_dir`).
+        optimized: the measures of C1, C2 and the sets of ``optimized_path``
+            (:func:`ripjax.search.measures.report_measures`); needed when :func:`optimized_source` finds sets.
         optimized_path: optimisation results; ``None`` looks for ``results/optimized_poles.json`` and
             falls back to the sets shipped with ripjax.  A missing explicit file gives a section that
             says how to make one.
-        params: plant for the optimised-poles measures; by default the reproduction's own parameters.
         gif: an animation (from ``ripjax animate``) to embed, or ``None``.
         progress: called with a short message before each step.
         command: the command line to print in the footer.
-        reach_resolution: grid spacing (rad) of the pendulum-axis reach of the pole sets.
-        n_box: Sobol starts in the design box for the held / caught shares.
-        region_points: ``(nx, ny)`` of the region maps' grid.
     """
     from .._version import version
-    from ..poles import DEFAULT_OPTIMIZED_PATH
-    from .paper_figures import FIGURE_FILES, write_reproduction
+    from .paper_figures import FIGURE_FILES
 
     step = progress or (lambda msg: None)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    if reproduction_dir is None:
-        rep = out / "reproduction"
-        step("reproduction (both experiments, Figs. 11-14)")
-        write_reproduction(rep, **({} if params is None else {"params": params}), progress=step)
-    else:
-        rep = check_reproduction_dir(reproduction_dir)
+    rep = check_reproduction_dir(reproduction_dir)
     summary = json.loads((rep / "summary.json").read_text())
-    if params is None:
-        params = Params(**summary["params"])
-    explicit = optimized_path is not None
-    opt_path = Path(DEFAULT_OPTIMIZED_PATH if optimized_path is None else optimized_path)
-
-    step("tables")
     figs = [html_figure((rep / name).read_bytes(), caption) for name, caption in FIGURE_FILES.items()
             if (rep / name).is_file()]
     t_final, dt = summary.get("t_final", 5.0), summary.get("dt", 1e-3)
-    optimized = _optimized_section(opt_path, explicit, params, resolution=reach_resolution, n_box=n_box,
-                                   region_points=region_points, t_final=t_final, dt=dt, step=step)
+    optimized_html = _optimized_section(optimized_path, optimized, step)
     animation = ""
     if gif is not None:
         caption = f"{Path(gif).name}: controllers side by side"
@@ -303,7 +302,7 @@ def build_report(out_dir: str | os.PathLike[str], *, reproduction_dir: str | os.
         params_table=_params_table(summary["params"]),
         claims_summary=html.escape(_claims_summary(summary["claims"])), claims_table=_claims_table(summary["claims"]),
         figures="".join(figs) or "<p>No figures in the reproduction folder.</p>",
-        optimized=optimized, animation=animation,
+        optimized=optimized_html, animation=animation,
         command=html.escape(command or "ripjax.viz.report.build_report"),
         **_linearization_parts(summary["linearization"]),
     )
