@@ -225,3 +225,110 @@ def test_every_name_the_scripts_import_from_ripjax_exists():
                 except ImportError:
                     missing.append(f"{path.relative_to(PACKAGE.parent)}: from {module} import {name}")
     assert not missing, "\n".join(missing)
+
+
+VIZ_COMPUTES_NOTHING = ("ripjax.closed_loop", "ripjax.metrics", "ripjax.place", "ripjax.linearize", "ripjax.model",
+                        "ripjax.furuta", "ripjax.rig", "ripjax.search", "ripjax.paper", "ripjax.identify")
+"""The computing modules and packages (the closed loop and its verdicts, pole placement, the plant, the rig,
+the searches, the paper's experiments, identification): ``ripjax/viz`` takes what they compute as arguments
+and draws it (issue 19, item 3), so it imports from them only the data of :data:`VIZ_MAY_IMPORT`.  The
+package face ``ripjax`` counts too (it re-exports ``simulate``, ``place``, ...)."""
+
+VIZ_MAY_IMPORT = {
+    "ripjax.closed_loop": {"FAIL_ANGLE": "the fall level |x2| = pi, drawn as a line",
+                           "HELD": "a verdict code: a Trajectory's verdict read as held or not",
+                           "BLEW_UP": "a verdict code: a blown-up run drawn as fallen"},
+    "ripjax.metrics": {"FAIL_ANGLE": "the fall level (the same constant)",
+                       "Category": "the region maps' category coding (an IntEnum)",
+                       "categories": "masks -> Category codes (np.where of given held/caught masks, no run)",
+                       "held_interval": "the run of True around 0 in a given 1-D mask (an index scan, no run)"},
+    "ripjax.search.measures": {"LIMITS": "the report's voltage limits", "SWEEP_ANGLES": "the MP figures' starts",
+                               "REGION_PLANE": "the report's region plane", "SEARCH_PLANES": "the search maps' planes",
+                               "RESPONSE_LABELS": "the search response's labels",
+                               "limit_key": "a limit's key in the measures (string formatting)",
+                               "region_plane_axes": "the plane's evenly spaced axis values (np.linspace)",
+                               "ReportMeasures": "the report's measures (a NamedTuple, type only)"},
+    "ripjax.search.space": {"DEFAULT_BOX": "the design box drawn on the pole maps"},
+    "ripjax.paper.reproduce": {"RESPONSE_STARTS": "Figs. 12 and 14's starts (labels)",
+                               "Reproduction": "the reproduction's data type (its fields are drawn)"},
+    "ripjax.rig": {"RigProfile": "the rig's description (a NamedTuple, type only)"},
+}
+"""What viz may import from :data:`VIZ_COMPUTES_NOTHING`: constants and data types (and two NumPy
+reductions of masks it is given), each with its reason.  Anything else, a whole module included
+(``from ..search import measures``, ``import ripjax.closed_loop``), is a computation viz must be given."""
+
+
+def _computing(module: str) -> bool:
+    return module == "ripjax" or any(module == m or module.startswith(m + ".") for m in VIZ_COMPUTES_NOTHING)
+
+
+def viz_computing_imports() -> list[str]:
+    """``"where: what"`` for every import in ``ripjax/viz`` of a computing module or of a name of one that
+    :data:`VIZ_MAY_IMPORT` does not list (functions and ``TYPE_CHECKING`` blocks included)."""
+    bad = []
+    for path in sorted((PACKAGE / "viz").rglob("*.py")):
+        here = module_name(path)
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        where = f"{path.relative_to(PACKAGE.parent)}"
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                mods = _resolve(here, path.name == "__init__.py", node)
+                if not mods:
+                    continue
+                submodules = set(mods[1:])
+                for a in node.names:
+                    sub = f"{mods[0]}.{a.name}"
+                    if sub in submodules:  # `from ..search import measures`: the whole module
+                        if _computing(sub):
+                            bad.append(f"{where}:{node.lineno}: {here} imports the module {sub}")
+                    elif _computing(mods[0]) and a.name not in VIZ_MAY_IMPORT.get(mods[0], {}):
+                        bad.append(f"{where}:{node.lineno}: {here} imports {mods[0]}.{a.name}")
+            else:
+                for line, target in imports_of_node(node):
+                    if _computing(target):
+                        bad.append(f"{where}:{line}: {here} imports the module {target}")
+    return bad
+
+
+def imports_of_node(node: ast.AST) -> list[tuple[int, str]]:
+    """``(line, module)`` of an ``import ripjax...`` or ``importlib.import_module("ripjax...")`` node."""
+    if isinstance(node, ast.Import):
+        return [(node.lineno, a.name) for a in node.names if a.name.split(".")[0] == "ripjax"]
+    if (isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "import_module"
+            and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)
+            and node.args[0].value.startswith("ripjax")):
+        return [(node.lineno, node.args[0].value)]
+    return []
+
+
+def test_viz_imports_no_computation():
+    bad = viz_computing_imports()
+    assert not bad, "viz draws what it is given (issue 19); it imports a computation:\n" + "\n".join(bad)
+    listed = {(m, n) for m, names in VIZ_MAY_IMPORT.items() for n in names}
+    import importlib
+
+    missing = [f"{m}.{n}" for m, n in sorted(listed) if not hasattr(importlib.import_module(m), n)]
+    assert not missing, f"VIZ_MAY_IMPORT lists names that do not exist: {missing}"
+
+
+def test_the_viz_rule_catches_a_computation(monkeypatch):
+    """Simulating, a search-layer function, a whole computing module and the package face are each reported
+    with their line; the listed constants beside them are not."""
+    fake = PACKAGE / "viz" / "plots.py"
+    extra = ("\n\ndef _bad():\n    from ..closed_loop import FAIL_ANGLE, simulate\n"
+             "    from ..search.measures import LIMITS, controller_measures\n    from ..search import measures\n"
+             "    import ripjax.metrics\n    from .. import simulate\n")
+    text = fake.read_text(encoding="utf-8") + extra
+    original = Path.read_text
+
+    def read_text(self, *args, **kwargs):
+        return text if self == fake else original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", read_text)
+    n = text.count("\n")
+    bad = [b for b in viz_computing_imports() if b.startswith("ripjax/viz/plots.py")]
+    assert bad == [f"ripjax/viz/plots.py:{n - 4}: ripjax.viz.plots imports ripjax.closed_loop.simulate",
+                   f"ripjax/viz/plots.py:{n - 3}: ripjax.viz.plots imports ripjax.search.measures.controller_measures",
+                   f"ripjax/viz/plots.py:{n - 2}: ripjax.viz.plots imports the module ripjax.search.measures",
+                   f"ripjax/viz/plots.py:{n - 1}: ripjax.viz.plots imports the module ripjax.metrics",
+                   f"ripjax/viz/plots.py:{n}: ripjax.viz.plots imports ripjax.simulate"], bad
