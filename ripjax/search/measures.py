@@ -254,7 +254,7 @@ def report_measures(entries: dict, params: Params, *, resolution: float = 1e-3, 
                     region_points: tuple[int, int] = (49, 33), t_final: float = 5.0, dt: float = 1e-3,
                     step: Callable[[str], None] | None = None) -> ReportMeasures:
     """The measures of C1, C2 and the optimised sets ``entries`` (``{name: {"poles", "u_max", ...}}``, as
-    :func:`ripjax.viz.recorded.load_optimized_sets` reads them) for :func:`ripjax.viz.report.build_report`:
+    ``ripjax.viz.recorded.load_optimized_sets`` reads them) for :func:`ripjax.viz.report.build_report`:
     :func:`controller_measures` with these settings, and the settings themselves (the page states them)."""
     from ..place import C1, C2
 

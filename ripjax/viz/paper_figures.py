@@ -1,7 +1,7 @@
 """Figs. 11-14 of the paper drawn from a :class:`ripjax.paper.reproduce.Reproduction` (computed by the paper
 layer and passed in: viz draws, issue 19).
 
-``ripjax reproduce`` (:func:`ripjax.cli.reproduce.write_reproduction`) runs
+``ripjax reproduce`` (``ripjax.cli.reproduce.write_reproduction``) runs
 :func:`ripjax.paper.reproduce.reproduce` with ``figures=`` :func:`write_figures`: the data files (CSV,
 ``summary.json``, ``paper_vs_ripjax.md``) and
 

@@ -4,7 +4,7 @@
 external resources), rendered with :class:`string.Template` from the files under
 ``ripjax/viz/templates/`` and from data only:
 
-* a reproduction folder written by ``ripjax reproduce`` (:func:`ripjax.cli.reproduce.write_reproduction`):
+* a reproduction folder written by ``ripjax reproduce`` (``ripjax.cli.reproduce.write_reproduction``):
   ``summary.json`` (its claim records and linearisation records) and Figs. 11-14;
 * optimised pole sets: ``results/optimized_poles.json`` if present, else the sets shipped with ripjax
   (``ripjax/data/optimized_poles.json``), or a file given explicitly (:func:`optimized_source`), and
@@ -15,7 +15,7 @@ external resources), rendered with :class:`string.Template` from the files under
   figures;
 * optionally an animation GIF from ``ripjax animate``.
 
-This module computes nothing (issue 19): :func:`ripjax.cli.report.make_report` (what ``ripjax report``
+This module computes nothing (issue 19): ``ripjax.cli.report.make_report`` (what ``ripjax report``
 runs) makes the reproduction if asked, measures the sets and calls :func:`build_report`.
 """
 
@@ -263,7 +263,7 @@ def build_report(out_dir: str | os.PathLike[str], *, reproduction_dir: str | os.
                  gif: str | os.PathLike[str] | None = None, progress: Callable[[str], None] | None = None,
                  command: str = "") -> Path:
     """Write ``out_dir/report.html`` from what is given and return its path (it computes nothing; for the
-    whole command, reproduction and measures included, see :func:`ripjax.cli.report.make_report`).
+    whole command, reproduction and measures included, see ``ripjax.cli.report.make_report``).
 
     Args:
         out_dir: folder for the report (created if missing).
