@@ -365,6 +365,26 @@ def report(args):
         md += ["", f"Means over the {len(rs)} seeds, on the 2048 held-out states of the table above: "
                f"{mean('heldout_caught_2048', at):.4f} within 121 evaluation equivalents, "
                f"{mean('heldout_caught_2048', lambda h: h[-1]):.4f} at the end.", ""]
+    druns = sorted(SDIR.glob("boundary_driver_seed*.json"))
+    if druns:
+        rs = [json.loads(r.read_text()) for r in druns]
+        md += ["**The same through the library's driver** (`run_gradient`, optax Adam lr 0.05, "
+               "`BoundaryProblem`; the kept iterate is the best by the hard fraction of 256 training states, Sobol "
+               "seed 1, scored every step and counted: 256 rollouts a step more; "
+               "`" + rs[0]["command"].replace(f"--seed {rs[0]['seed']} --steps {rs[0]['history'][-1]['step']}",
+                                               "--seed S --steps N") + "`; N = "
+               + ", ".join(f"{r['history'][-1]['step']} (seed {r['seed']})" for r in rs) + ")", "",
+               "| seed | kept iterate within 121 eval-eq: held-out 2^14 (2048) | its training score | eval-eq, steps | "
+               "kept iterate at the end: held-out 2^14 (2048) | eval-eq, steps |", "|---|---|---|---|---|---|"]
+        for r in rs:
+            a, b = r["best_within_evaluations"], r["best_end"]
+            ha, hb = a["heldout_caught_2^14_and_2048"], b["heldout_caught_2^14_and_2048"]
+            md.append(f"| {r['seed']} | {ha[0]:.4f} ({ha[1]:.4f}) | {a['train_caught']:.4f} | "
+                      f"{a['evaluation_equivalents_256']:.1f}, {a['after_step']} | {hb[0]:.4f} ({hb[1]:.4f}) | "
+                      f"{b['evaluation_equivalents_256']:.1f}, {b['after_step']} |")
+        m = sum(r["best_within_evaluations"]["heldout_caught_2^14_and_2048"][1] for r in rs) / len(rs)
+        md += ["", f"Mean over the {len(rs)} seeds on the 2048 held-out states, within 121 evaluation equivalents: "
+               f"{m:.4f}.", ""]
     text = "\n".join(md)
     _write(SDIR / "boundary_estimator.md", text + "\n")
     print(text)
