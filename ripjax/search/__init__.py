@@ -7,7 +7,7 @@ result (:func:`~ripjax.search.measures.controller_measures`, the report's; :func
 on sampled plants), the driver (:func:`~ripjax.search.driver.run_gradient`, :func:`~ripjax.search.driver.run_zeroth_order`,
 :class:`~ripjax.search.driver.SearchState`), the searches (:func:`~ripjax.search.gradient.run_search` on
 the ideal loop, :func:`~ripjax.search.hybrid.run_hybrid` (the default: gradient first, CMA-ES to finish),
-:func:`~ripjax.search.population.run_population`, :func:`~ripjax.search.baselines.run_baseline`,
+:func:`~ripjax.search.population.run_population`, :class:`~ripjax.search.boundary.BoundaryProblem` (the boundary-integral gradient of the hard caught fraction), :func:`~ripjax.search.baselines.run_baseline`,
 :func:`~ripjax.search.robust.run_robust_gradient`
 and :func:`~ripjax.search.robust.run_robust_cmaes` on the rig) and the objective's pieces the benchmarks
 time (:func:`~ripjax.search.gradient.make_value_and_grad`, :func:`~ripjax.search.surrogate.surrogate_batch`).
@@ -28,6 +28,7 @@ _NAMES = {
     **dict.fromkeys(["run_baseline", "METHODS"], "baselines"),
     **dict.fromkeys(["PopulationConfig", "run_population", "run_members"], "population"),
     **dict.fromkeys(["HybridConfig", "run_hybrid"], "hybrid"),
+    **dict.fromkeys(["BoundaryGradient", "BoundaryProblem", "boundary_gradient", "boundary_estimate"], "boundary"),
     **dict.fromkeys(["PlantAggregate", "DEFAULT_AGGREGATE", "RigProblem", "make_rig_value_and_grad",
                      "rig_caught_per_plant", "run_robust_gradient", "run_robust_cmaes"], "robust"),
     **dict.fromkeys(["verify_boundary", "numpy_rk4_outcomes"], "verify"),
