@@ -415,9 +415,9 @@ def test_quiet_keeps_the_voltage_limit_warning(here, capsys):
 
 
 def test_report_names_the_final_folder_and_stamps_its_figures(here, monkeypatch, capsys):
-    import ripjax.viz.report as viz_report
+    import ripjax.cli.report as cli_report
 
-    def build_report(out_dir, **kw):  # what the library writes when it runs the reproduction itself
+    def make_report(out_dir, **kw):  # what the command writes when it runs the reproduction itself
         rep = out_dir / "reproduction"
         rep.mkdir()
         (rep / "summary.json").write_text(json.dumps({"params": ripjax.PAPER_PARAMS.to_dict()}))
@@ -425,7 +425,7 @@ def test_report_names_the_final_folder_and_stamps_its_figures(here, monkeypatch,
         (out_dir / "report.html").write_text(f"Reproduction folder: <code>{rep}</code>")
         return out_dir / "report.html"
 
-    monkeypatch.setattr(viz_report, "build_report", build_report)
+    monkeypatch.setattr(cli_report, "make_report", make_report)
     assert run_here(["report", "--out", "rr"]) == 0
     assert (here / "rr" / "report.html").read_text() == "Reproduction folder: <code>rr/reproduction</code>"
     png = Image.open(here / "rr" / "reproduction" / "fig11_mp_arm.png")
