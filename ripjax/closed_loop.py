@@ -100,10 +100,8 @@ class ClosedLoop:
     * ``K`` (4,): the gain; ``params``: the plant (:class:`~ripjax.Params`); ``x_ref`` (4,): reference;
     * ``u_max``: voltage limit in V; ``dt``: RK4 step in s;
     * ``sat_width``: width in V of the :func:`smooth_clip` corners (used with ``saturation="smooth"``);
-    * ``saturation`` (static): ``"none"`` (no limit), ``"clip"`` (the hard limit ``|u| <= u_max``) or
-      ``"smooth"`` (softplus corners, for gradients through saturated stretches).  :func:`make_loop`
-      writes no limit as ``"clip"`` at ``u_max = inf`` (the same values, bit for bit), so loops with
-      and without a limit share one compiled program.
+    * ``saturation`` (static): ``"none"`` (no limit, the paper), ``"clip"`` (the hard limit ``|u| <= u_max``)
+      or ``"smooth"`` (softplus corners, for gradients through saturated stretches).
 
     Build one with :func:`make_loop`, which validates and converts user input.
     """
@@ -159,9 +157,10 @@ def make_loop(K: ArrayLike, *, params: Params = PAPER_PARAMS, dt: float = 1e-3, 
         u_max=jnp.asarray(umax if math.isfinite(umax) else jnp.inf, dtype),
         dt=jnp.asarray(dt, dtype),
         sat_width=jnp.asarray(0.0 if sat_width is None else sat_width, dtype),
-        # no limit is the clip at +-inf (the same values, bit for bit): loops with and without a limit then
-        # share one compiled program per shape instead of two
-        saturation="smooth" if sat_width is not None and math.isfinite(umax) else "clip",
+        # no limit stays "none": the clip at +-inf gives the same values and would share one compiled program
+        # with the limited loop, but its two selects per stage cost 16 % of the float32 headline (measured,
+        # benchmarks/tree_headline.py)
+        saturation="none" if not math.isfinite(umax) else ("clip" if sat_width is None else "smooth"),
     )
 
 
