@@ -129,7 +129,8 @@ def shard_batch(x: jax.typing.ArrayLike, devices: Sequence[jax.Device] | None = 
 def _gather_leaf(y, N):
     if jax.process_count() > 1 and not y.is_fully_addressable:
         y = multihost_utils.process_allgather(y, tiled=True)
-    return jnp.asarray(y)[:N]
+    y = jnp.asarray(y)
+    return y if y.shape[0] == N else y[:N]  # a slice is a compiled op per shape: none when nothing was padded
 
 
 def gather(y: Any, N: int) -> Any:
