@@ -31,7 +31,6 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
-    from pathlib import Path
 
 __all__ = [
     "batch_sharding",
@@ -44,8 +43,6 @@ __all__ = [
     "default_chunk",
     "CHUNK_PER_DEVICE",
     "use_all_cpu_cores",
-    "compile_cache_dir",
-    "configure_entry_point",
     "MULTI_OUTPUT_FUSION_FLAG",
 ]
 
@@ -232,35 +229,3 @@ def use_all_cpu_cores(n: int | None = None, *, multi_output_fusion: bool = True)
             os.environ["XLA_FLAGS"] = f"{flags} {MULTI_OUTPUT_FUSION_FLAG}".strip()
     jax.config.update("jax_num_cpu_devices", n)
     return n
-
-
-def compile_cache_dir() -> Path:
-
-    """Where entry points keep compiled kernels between runs: ``$RIPJAX_CACHE_DIR`` (``off`` for none),
-    else ``$XDG_CACHE_HOME/ripjax/jax`` or ``~/.cache/ripjax/jax``."""
-    from pathlib import Path
-
-    env = os.environ.get("RIPJAX_CACHE_DIR")
-    if env is not None:
-        return None if env.strip().lower() in ("", "off", "none", "0") else Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "ripjax" / "jax"
-
-
-def configure_entry_point(*, float64: bool) -> None:
-    """For entry points (the ``ripjax`` command, the designer), never the library: one CPU device per core
-    (:func:`use_all_cpu_cores`; kept as it is if JAX is already running in this process), the precision,
-    and the persistent compilation cache of :func:`compile_cache_dir` (about 13 % of a short run's time,
-    docs/cli.md).  Changes JAX's global configuration, on purpose."""
-    try:
-        use_all_cpu_cores()
-    except RuntimeError:  # JAX already running (called in-process): keep its devices
-        pass
-    jax.config.update("jax_enable_x64", bool(float64))
-    cache = compile_cache_dir()
-    if cache is not None:
-        try:
-            jax.config.update("jax_compilation_cache_dir", str(cache))
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-        except (AttributeError, ValueError):  # pragma: no cover - a JAX without the persistent cache
-            pass

@@ -42,8 +42,8 @@ DESIGN_HINT = 'the pole designer needs its optional dependency Bokeh: pip instal
 
 def configure_jax(args: argparse.Namespace) -> None:
     """Precision (float64 unless --float32), one CPU device per core and the persistent compilation
-    cache: :func:`ripjax.sharding.configure_entry_point`."""
-    from ..sharding import configure_entry_point
+    cache: :func:`ripjax.cli.entry.configure_entry_point`."""
+    from .entry import configure_entry_point
 
     configure_entry_point(float64=not getattr(args, "float32", False))
 

@@ -113,8 +113,8 @@ def _free_port() -> int:
 
 
 def _configure_jax(float64: bool) -> None:
-    """Entry point only: :func:`ripjax.sharding.configure_entry_point` (devices, precision, compile cache)."""
-    from ..sharding import configure_entry_point
+    """Entry point only: :func:`ripjax.cli.entry.configure_entry_point` (devices, precision, compile cache)."""
+    from ..cli.entry import configure_entry_point
 
     configure_entry_point(float64=float64)
 

@@ -1,0 +1,43 @@
+"""JAX's configuration for the entry points (the ``ripjax`` command, the designer): devices, precision and
+the persistent compilation cache.  The library never changes JAX's configuration; only the entry points
+call :func:`configure_entry_point`, which does so on purpose (issue 19: JAX configuration out of core)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import jax
+
+from ..sharding import use_all_cpu_cores
+
+__all__ = ["compile_cache_dir", "configure_entry_point"]
+
+
+def compile_cache_dir() -> Path | None:
+    """Where entry points keep compiled kernels between runs: ``$RIPJAX_CACHE_DIR`` (``off`` for none),
+    else ``$XDG_CACHE_HOME/ripjax/jax`` or ``~/.cache/ripjax/jax``."""
+    env = os.environ.get("RIPJAX_CACHE_DIR")
+    if env is not None:
+        return None if env.strip().lower() in ("", "off", "none", "0") else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "ripjax" / "jax"
+
+
+def configure_entry_point(*, float64: bool) -> None:
+    """For entry points (the ``ripjax`` command, the designer), never the library: one CPU device per core
+    (:func:`ripjax.sharding.use_all_cpu_cores`; kept as it is if JAX is already running in this process),
+    the precision, and the persistent compilation cache of :func:`compile_cache_dir` (about 13 % of a short
+    run's time, docs/cli.md).  Changes JAX's global configuration, on purpose."""
+    try:
+        use_all_cpu_cores()
+    except RuntimeError:  # JAX already running (called in-process): keep its devices
+        pass
+    jax.config.update("jax_enable_x64", bool(float64))
+    cache = compile_cache_dir()
+    if cache is not None:
+        try:
+            jax.config.update("jax_compilation_cache_dir", str(cache))
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+        except (AttributeError, ValueError):  # pragma: no cover - a JAX without the persistent cache
+            pass
