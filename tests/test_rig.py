@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import WIRING_T
 
 import ripjax
 from ripjax import rig as rigmod
@@ -14,6 +15,11 @@ from ripjax.search.rig_measures import rig_measures
 from ripjax.search.verify import numpy_dynamics
 
 TWO_PI = 2 * math.pi
+# Every horizon, batch shape and plant count compiles its own rig kernel, so the tests here share a few:
+# T_FALL (long enough for the falls and the settling the tests need; test_cli_rig, test_robust and
+# test_presets use it too), conftest's WIRING_T where the subject is the loop's equations, batches of
+# <= 16 starts (one padded bucket) and two sampled plants.
+T_FALL = 2.0
 
 
 # ---------------------------------------------------------------- (a) convergence to the continuous loop
@@ -41,12 +47,13 @@ def test_rig_converges_to_the_continuous_loop(gains):
 
 
 def test_ts_equal_dt_fine_encoder_matches_ideal_closely(gains):
-    """With Ts = dt = 1e-4, 2^24 counts and omega_c = 1e4 the rig is within 1e-2 rad of the ideal loop."""
+    """With Ts = dt = 1e-4, 2^24 counts and omega_c = 1e4 the rig is within 1e-2 rad of the ideal loop
+    (over the 2 s of the convergence test above, so both run the same two compiled programs)."""
     K = gains["C2"]
     x0 = np.array([0.0, 0.2, 0.0, 0.0])
     R = RigProfile(Ts=1e-4, counts_per_rev=2**24, omega_c=1e4)
-    _, x = rig_simulate(K, x0, rig=R, t_final=1.0, dt=1e-4)
-    ref = ripjax.simulate(K, x0, t_final=1.0, dt=1e-4, u_max=10.0)
+    _, x = rig_simulate(K, x0, rig=R, t_final=2.0, dt=1e-4)
+    ref = ripjax.simulate(K, x0, t_final=2.0, dt=1e-4, u_max=10.0)
     assert np.abs(np.asarray(x) - np.asarray(ref.x)).max() < 1e-2
 
 
@@ -111,7 +118,7 @@ CASES = [
     (np.array([0.0, 0.3, 0.0, 0.0]), DEFAULT_RIG, 1e-3),
     (np.array([0.5, -0.2, 1.0, -0.5]), DEFAULT_RIG.replace(delay=True), 1e-3),
     (np.array([-1.0, 0.4, 0.0, 2.0]), RigProfile(Ts=2e-3, counts_per_rev=1024, omega_c=30.0), 5e-4),
-    (np.array([0.0, 1.3, 0.0, 0.0]), DEFAULT_RIG, 1e-3),  # falls
+    (np.array([0.0, 1.3, 0.0, 0.0]), DEFAULT_RIG, 1e-3),  # falls (within T_FALL = 2 s, not within 1 s)
 ]
 
 
@@ -121,7 +128,7 @@ def test_numpy_transcription_agrees(gains, case):
     K = gains["C2"]
     plants = sample_plants(2, 0.1, seed=3)
     p1 = ripjax.Params(**{k: float(np.asarray(getattr(plants, k))[1]) for k in ripjax.PAPER_PARAMS.to_dict()})
-    T = 3.0
+    T = T_FALL
     v = rig_verdicts(K, x0[None], rig=R, params=plants, t_final=T, dt=dt)
     v_nom = rig_verdicts(K, x0, rig=R, t_final=T, dt=dt)
     for _jv, p, (mp_j, ver_j, xf_j, caught_j) in (
@@ -156,10 +163,11 @@ def test_numpy_transcription_trajectory_agrees_for_one_second(gains, case):
 def test_rig_trace_follows_the_equations_and_the_numpy_transcription(gains, case):
     """rig_trace's per-sample variables: the readings are q round(x/q) of its own true states at t_k, the
     rate estimates follow the filter recursion from rest, u is the clipped law held (with the delay: one
-    sample late, 0 first); and all of it equals the independent NumPy loop over 1 s."""
+    sample late, 0 first); and all of it equals the independent NumPy loop over WIRING_T = 0.5 s (500
+    samples; the horizon and the two starts of test_cli_rig's simulate --rig)."""
     x0, R, dt = CASES[case]
     K = np.asarray(gains["C2"], float)
-    T = 1.0
+    T = WIRING_T
     tr = rigmod.rig_trace(K, np.stack([x0, -x0]), rig=R, t_final=T, dt=dt)
     n_sub, S = int(round(R.Ts / dt)), int(round(T / R.Ts))
     assert tr.theta.shape == (2, S, 2) and tr.v.shape == (2, S, 2) and tr.u.shape == (2, S)
@@ -205,20 +213,20 @@ def test_rig_measures_params_is_the_nominal_plant(gains):
     K = gains["C2"]
     X = np.array([[0.0, 0.3, 0.0, 0.0], [0.2, -0.5, 0.0, 1.0], [0.0, 0.9, 0.0, 0.0], [0.5, 0.1, 1.0, 0.0]])
     heavy = ripjax.PAPER_PARAMS.replace(m=0.16)
-    m_def = rig_measures(K, M=2, x0=X, t_final=1.0)
-    m_tab = rig_measures(K, M=2, x0=X, t_final=1.0, params=ripjax.PAPER_PARAMS)
+    m_def = rig_measures(K, M=2, x0=X, t_final=T_FALL)
+    m_tab = rig_measures(K, M=2, x0=X, t_final=T_FALL, params=ripjax.PAPER_PARAMS)
     assert m_def == m_tab
-    m = rig_measures(K, M=2, x0=X, t_final=1.0, params=heavy)
+    m = rig_measures(K, M=2, x0=X, t_final=T_FALL, params=heavy)
     plants = sample_plants(2, 0.1, 0, nominal=heavy)
-    per = rig_verdicts(K, X, params=plants, t_final=1.0).caught.mean(axis=1)
+    per = rig_verdicts(K, X, params=plants, t_final=T_FALL).caught.mean(axis=1)
     assert m["caught_per_plant"] == per.tolist()
-    assert m["caught_nominal_rig"] == float(rig_verdicts(K, X, params=heavy, t_final=1.0).caught.mean())
-    ideal = ripjax.metrics.verdicts(K, X, params=heavy, t_final=1.0, u_max=10.0)
+    assert m["caught_nominal_rig"] == float(rig_verdicts(K, X, params=heavy, t_final=T_FALL).caught.mean())
+    ideal = ripjax.metrics.verdicts(K, X, params=heavy, t_final=T_FALL, u_max=10.0)
     assert m["caught_ideal"] == float(ideal.caught.mean()) and m["held_ideal"] == float(ideal.held.mean())
-    mp_heavy = rig_verdicts(K, X, params=heavy, t_final=1.0).mp
-    assert np.abs(mp_heavy - rig_verdicts(K, X, t_final=1.0).mp).max() > 1e-3  # the plant matters
+    mp_heavy = rig_verdicts(K, X, params=heavy, t_final=T_FALL).mp
+    assert np.abs(mp_heavy - rig_verdicts(K, X, t_final=T_FALL).mp).max() > 1e-3  # the plant matters
     with pytest.raises(InputError, match="one nominal plant"):
-        rig_measures(K, M=2, x0=X, t_final=1.0, params=plants)
+        rig_measures(K, M=2, x0=X, t_final=T_FALL, params=plants)
 
 
 # ---------------------------------------------------------------- (c) input errors, one line
@@ -290,31 +298,31 @@ def test_batched_plants_equal_one_by_one(gains):
     is the nominal design (the same K on every plant)."""
     K = gains["C2"]
     X = np.array([[0.0, 0.3, 0.0, 0.0], [0.3, -0.6, 0.0, 1.0], [0.0, 1.2, 0.0, 0.0]])
-    plants = sample_plants(3, 0.1, seed=1)
-    vb = rig_verdicts(K, X, params=plants, t_final=2.0)
-    assert vb.mp.shape == (3, 3) and vb.x_final.shape == (3, 3, 4)
-    for i in range(3):
+    plants = sample_plants(2, 0.1, seed=1)
+    vb = rig_verdicts(K, X, params=plants, t_final=T_FALL)
+    assert vb.mp.shape == (2, 3) and vb.x_final.shape == (2, 3, 4)
+    for i in range(2):
         p = ripjax.Params(**{k: float(np.asarray(getattr(plants, k))[i]) for k in ripjax.PAPER_PARAMS.to_dict()})
-        vi = rig_verdicts(K, X, params=p, t_final=2.0)
+        vi = rig_verdicts(K, X, params=p, t_final=T_FALL)
         np.testing.assert_allclose(vb.mp[i], vi.mp, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(vb.caught[i], vi.caught)
-    v0 = rig_verdicts(K, X, params=sample_plants(2, 0.0, seed=1), t_final=2.0)
-    vn = rig_verdicts(K, X, t_final=2.0)
+    v0 = rig_verdicts(K, X, params=sample_plants(2, 0.0, seed=1), t_final=T_FALL)
+    vn = rig_verdicts(K, X, t_final=T_FALL)
     np.testing.assert_allclose(v0.mp[0], vn.mp, atol=1e-12)
     np.testing.assert_allclose(v0.mp[1], vn.mp, atol=1e-12)
 
 
 def test_rig_differs_from_ideal_and_verdicts_consistent(gains):
-    """The default rig is not the ideal loop (quantisation, filter), and the held start's final state in
-    rig_verdicts is the last state of rig_simulate."""
+    """The default rig is not the ideal loop (quantisation, filter), and the held starts' final states in
+    rig_verdicts are the last states of rig_simulate (two starts over WIRING_T: the rig_trace test's shape)."""
     K = gains["C2"]
-    x0 = np.array([0.0, 0.3, 0.0, 0.0])
-    v = rig_verdicts(K, x0, t_final=2.0)
-    _, x = rig_simulate(K, x0, t_final=2.0)
-    np.testing.assert_allclose(v.x_final, np.asarray(x)[-1], atol=1e-12)
-    ideal = ripjax.metrics.verdicts(K, x0, t_final=2.0, u_max=10.0)
-    assert np.abs(v.x_final - ideal.x_final).max() > 1e-4
-    assert bool(v.held) and np.isfinite(v.mp)
+    x0 = np.array([[0.0, 0.3, 0.0, 0.0], [0.1, -0.2, 0.0, 0.5]])
+    v = rig_verdicts(K, x0, t_final=WIRING_T)
+    _, x = rig_simulate(K, x0, t_final=WIRING_T)
+    np.testing.assert_allclose(v.x_final, np.asarray(x)[:, -1], atol=1e-12)
+    ideal = ripjax.metrics.verdicts(K, x0, t_final=WIRING_T, u_max=10.0)
+    assert np.abs(v.x_final - ideal.x_final).max(axis=1).min() > 1e-4  # for each start
+    assert np.all(v.held) and np.all(np.isfinite(v.mp))
 
 
 def test_rig_measures_small(gains):
@@ -324,19 +332,19 @@ def test_rig_measures_small(gains):
                   [0.0, 1.2, 0.0, 0.0], [0.05, 0.0, 0.0, 0.2], [1.0, 0.0, 0.0, 0.0], [0.0, 0.1, 0.0, -0.5]])
     from ripjax.search.problem import DEFAULT_REGION, sobol_states
 
-    X = np.concatenate([X, sobol_states(16, DEFAULT_REGION, seed=0)])  # the plants differ on these
-    m = rig_measures(K, M=3, x0=X, t_final=2.0)
-    plants = sample_plants(3, DEFAULT_RIG.tolerance, seed=0)
+    X = np.concatenate([X, sobol_states(8, DEFAULT_REGION, seed=0)])  # the plants differ on these; 16: one bucket
+    m = rig_measures(K, M=2, x0=X, t_final=T_FALL)
+    plants = sample_plants(2, DEFAULT_RIG.tolerance, seed=0)
     per = []
-    for i in range(3):
+    for i in range(2):
         p = ripjax.Params(**{k: float(np.asarray(getattr(plants, k))[i]) for k in ripjax.PAPER_PARAMS.to_dict()})
-        per.append(float(rig_verdicts(K, X, params=p, t_final=2.0).caught.mean()))
+        per.append(float(rig_verdicts(K, X, params=p, t_final=T_FALL).caught.mean()))
     assert m["caught_per_plant"] == pytest.approx(per, abs=1e-12)
     assert (m["caught_mean"], m["caught_worst"]) == pytest.approx((np.mean(per), min(per)), abs=1e-12)
     assert m["caught_q10"] == pytest.approx(float(np.quantile(per, 0.1)), abs=1e-12)
-    assert m["caught_nominal_rig"] == pytest.approx(float(rig_verdicts(K, X, t_final=2.0).caught.mean()), abs=1e-12)
-    ideal = ripjax.metrics.verdicts(K, X, t_final=2.0, u_max=10.0)
+    assert m["caught_nominal_rig"] == pytest.approx(float(rig_verdicts(K, X, t_final=T_FALL).caught.mean()), abs=1e-12)
+    ideal = ripjax.metrics.verdicts(K, X, t_final=T_FALL, u_max=10.0)
     assert (m["caught_ideal"], m["held_ideal"]) == pytest.approx((ideal.caught.mean(), ideal.held.mean()), abs=1e-12)
     assert 0 < m["caught_nominal_rig"] < 1 and 0 < m["caught_ideal"] < 1  # both kinds of start are in X
     assert min(per) < max(per)  # so mean, worst and quantile are three different numbers to check
-    assert m["n_states"] == 24 and m["M"] == 3
+    assert m["n_states"] == 16 and m["M"] == 2
