@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import rows, run_here
+from conftest import WIRING_T, rows, run_here
 from PIL import Image
 
 import ripjax
@@ -16,7 +16,8 @@ from ripjax.rig import DEFAULT_RIG, RigProfile, rig_trace, rig_verdicts
 from ripjax.search.rig_measures import rig_measures
 from ripjax.search.robust import rig_hard_caught  # noqa: F401  (the robust search must import)
 
-T = 0.5  # the simulated horizon of most tests (a whole number of 1 ms and 2 ms samples)
+T = WIRING_T  # the simulated horizon of most tests, 0.5 s (a whole number of 1 ms and 2 ms samples)
+T_FALL = 2.0  # the robust measures' horizon (test_rig's T_FALL: the same compiled kernels)
 
 
 def col(table, name):
@@ -96,10 +97,10 @@ def test_sweep_rig_verdicts(here, gains, capsys):
 
 def test_measure_rig_equals_rig_measures(here, gains, capsys):
     argv = ["measure", "--poles", "C2", "--rig", "default", "--plants", "2", "--plant-seed", "3",
-            "--n-validation", "16", "--t-final", "2", "--out", "m"]
+            "--n-validation", "16", "--t-final", T_FALL, "--out", "m"]
     assert run_here(argv) == 0
     data = json.loads((here / "m" / "measures.json").read_text())["C2"]
-    ref = rig_measures(np.asarray(gains["C2"]), DEFAULT_RIG, M=2, seed=3, n_states=16, t_final=2.0)
+    ref = rig_measures(np.asarray(gains["C2"]), DEFAULT_RIG, M=2, seed=3, n_states=16, t_final=T_FALL)
     for key in ("caught_mean", "caught_worst", "caught_q10", "caught_nominal_rig", "caught_ideal", "held_ideal",
                 "caught_per_plant", "M", "seed", "n_states"):
         assert data[key] == ref[key], key
@@ -113,12 +114,12 @@ def test_measure_rig_equals_rig_measures(here, gains, capsys):
 
 
 def test_animate_rig(here, gains):
-    argv = ["animate", "--x0", "0,0.7,0,0", "--poles", "C2", "--rig", "default", "--t-final", "0.4", "--fps", "5",
+    argv = ["animate", "--x0", "0,0.7,0,0", "--poles", "C2", "--rig", "default", "--t-final", T, "--fps", "5",
             "--dpi", "40", "--out", "an", "--quiet"]
     assert run_here(argv) == 0
     assert Image.open(here / "an" / "animation.gif").n_frames == 3
     rec = json.loads((here / "an" / "run.json").read_text())
-    v = rig_verdicts(np.asarray(gains["C2"]), [0, 0.7, 0, 0], t_final=0.4)
+    v = rig_verdicts(np.asarray(gains["C2"]), [0, 0.7, 0, 0], t_final=T)
     assert rec["results"]["C2"]["MP_rad"] == pytest.approx(float(v.mp), abs=1e-12)
     assert rec["settings"]["rig"] == DEFAULT_RIG.to_dict()
 
@@ -127,7 +128,7 @@ def test_optimize_rig_writes_a_result_the_other_commands_read(here, capsys):
     # the shapes of test_measure_rig_equals_rig_measures (16 states x 2 plants, 2 s), so the kernels are shared
     argv = ["optimize", "--rig", "default", "--method", "cmaes", "--evaluations", "9", "--plants", "2",
             "--n-train", "16",
-            "--n-validation", "16", "--validation-plants", "2", "--t-final", "2", "--out", "o.json"]
+            "--n-validation", "16", "--validation-plants", "2", "--t-final", T_FALL, "--out", "o.json"]
     assert run_here(argv) == 0
     res = json.loads((here / "o.json").read_text())
     assert res["rig"] == DEFAULT_RIG.to_dict() and res["u_max"] == 10.0 and res["complete"] is True
@@ -135,7 +136,7 @@ def test_optimize_rig_writes_a_result_the_other_commands_read(here, capsys):
     poles = np.array([complex(a, b) for a, b in res["poles"]])
     A, B, _, _ = ripjax.linearize()
     np.testing.assert_allclose(res["K"], ripjax.place(A, B, poles), rtol=1e-6)
-    ref = rig_measures(np.asarray(res["K"]), DEFAULT_RIG, M=2, seed=0, n_states=16, t_final=2.0)
+    ref = rig_measures(np.asarray(res["K"]), DEFAULT_RIG, M=2, seed=0, n_states=16, t_final=T_FALL)
     m = res["robust_measures"]
     assert {k: m[k] for k in ref} == ref
     assert "use it with --poles optimized --optimized o.json" in capsys.readouterr().out
