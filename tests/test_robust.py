@@ -17,14 +17,16 @@ from ripjax.search.robust import (
 )
 from ripjax.search.space import poles_to_theta
 
-# One tiny problem for the tests below, so that the gradient and the verdicts compile once.
+# One tiny problem for the tests below, so that the gradient and the verdicts compile once (3 starts: the
+# padded bucket of 16 rows, 2 plants and T_FALL = 2 s: the batched rig kernel of test_rig and test_cli_rig).
 X3 = np.array([[0.0, 0.2, 0.0, 0.0], [0.3, -0.1, 0.5, 0.0], [-0.2, 0.4, 0.0, 1.0]])
-AGG = PlantAggregate(0.5, 0.34)  # 1 of 3 plants is "the worst third"
+AGG = PlantAggregate(0.5, 0.34)  # round(0.34 M) = 1 of the 2 plants is "the worst"
+T_FALL = 2.0  # test_rig's horizon for falls and settling (the same compiled rig kernels)
 
 
 @pytest.fixture(scope="module")
-def plants3():
-    return sample_plants(3, 0.1, seed=4)
+def plants2():
+    return sample_plants(2, 0.1, seed=4)  # two plants, as test_rig and test_cli_rig: one compiled kernel
 
 
 def test_aggregate_is_mean_blended_with_the_worst_share():
@@ -50,14 +52,14 @@ def test_aggregate_errors(kwargs, words):
         PlantAggregate(**kwargs)
 
 
-def test_blended_gradient_matches_finite_differences_with_a_fine_encoder(plants3):
+def test_blended_gradient_matches_finite_differences_with_a_fine_encoder(plants2):
     """The worst-plant weights are constant between switches, so away from one the estimate is the exact
     derivative of the blended surrogate (with a fine encoder and no clipping)."""
     import jax.numpy as jnp
 
     theta = jnp.asarray(poles_to_theta(ripjax.C2))
     fine = RigProfile(counts_per_rev=2**40)
-    f = make_rig_value_and_grad(X3, plants3, fine, t_final=1.0, grad_clip_quantile=None, aggregate=AGG)
+    f = make_rig_value_and_grad(X3, plants2, fine, t_final=T_FALL, grad_clip_quantile=None, aggregate=AGG)
     g, s = f(theta)
     h = 1e-5
     for i in range(4):
@@ -65,32 +67,32 @@ def test_blended_gradient_matches_finite_differences_with_a_fine_encoder(plants3
         fd = (float(f(theta + e)[1]) - float(f(theta - e)[1])) / (2 * h)
         assert abs(float(g[i]) - fd) <= 1e-3 * abs(fd) + 1e-5, (i, float(g[i]), fd)
     assert 0 < float(s) < 1
-    g2, s2 = make_rig_value_and_grad(X3, plants3, DEFAULT_RIG, t_final=1.0, aggregate=AGG)(theta)
+    g2, s2 = make_rig_value_and_grad(X3, plants2, DEFAULT_RIG, t_final=T_FALL, aggregate=AGG)(theta)
     assert np.all(np.isfinite(np.asarray(g2))) and np.abs(np.asarray(g2)).max() > 0  # default encoder: finite
 
 
-def test_hard_scores_are_rig_verdicts_per_plant(gains, plants3):
+def test_hard_scores_are_rig_verdicts_per_plant(gains, plants2):
     X = np.array([[0.0, 0.2, 0.0, 0.0], [0.0, 0.9, 0.0, 0.0], [1.0, -0.3, 0.0, 2.0], [0.0, 0.05, 0.0, 0.0]])
-    c = rig_caught_per_plant(gains["C2"], X, plants3, t_final=1.0)
-    v = rig_verdicts(gains["C2"], X, params=plants3, t_final=1.0)
+    c = rig_caught_per_plant(gains["C2"], X, plants2, t_final=T_FALL)
+    v = rig_verdicts(gains["C2"], X, params=plants2, t_final=T_FALL)
     np.testing.assert_array_equal(c, v.caught.mean(axis=1))
     with pytest.raises(InputError, match="batch from ripjax.rig.sample_plants"):
         rig_caught_per_plant(gains["C2"], X, ripjax.PAPER_PARAMS)
 
 
-def test_searches_keep_their_best_iterate_and_history(plants3):
-    X, plants = X3, plants3
+def test_searches_keep_their_best_iterate_and_history(plants2):
+    X, plants = X3, plants2
     theta0 = poles_to_theta(ripjax.C2)
-    g = run_robust_gradient(theta0, X, plants, 0.5, t_final=1.0, eval_every=1, aggregate=AGG)
+    g = run_robust_gradient(theta0, X, plants, 0.5, t_final=T_FALL, eval_every=1, aggregate=AGG)
     hard = [h["train_hard"] for h in g["history"] if "train_hard" in h]
     assert g["steps"] >= 1 and g["best_train_hard"] == max(hard)
     assert g["history"][0]["step"] == 0 and "surrogate" in g["history"][0]
     K = np.asarray(g["K"])
-    assert float(AGG(rig_caught_per_plant(K, X, plants, t_final=1.0))) == pytest.approx(g["best_train_hard"])
-    c = run_robust_cmaes(theta0, X, plants, 0.5, t_final=1.0, popsize=4, aggregate=AGG)
+    assert float(AGG(rig_caught_per_plant(K, X, plants, t_final=T_FALL))) == pytest.approx(g["best_train_hard"])
+    c = run_robust_cmaes(theta0, X, plants, 0.5, t_final=T_FALL, popsize=4, aggregate=AGG)
     assert c["evals"] >= 1 and c["history"][-1]["train_hard"] == c["best_train_hard"]
     assert [h["train_hard"] for h in c["history"]] == sorted(h["train_hard"] for h in c["history"])
-    assert float(AGG(rig_caught_per_plant(np.asarray(c["K"]), X, plants, DEFAULT_RIG, 1.0))) == \
+    assert float(AGG(rig_caught_per_plant(np.asarray(c["K"]), X, plants, DEFAULT_RIG, T_FALL))) == \
         pytest.approx(c["best_train_hard"])
 
 
@@ -100,7 +102,7 @@ def test_sensitivity_is_one_parameter_at_a_time(gains):
     from ripjax.search.rig_measures import rig_sensitivity
 
     X = np.array([[0.0, 0.2, 0.0, 0.0], [0.0, 0.75, 0.0, 0.0], [1.0, -0.3, 0.0, 2.0], [0.0, 0.8, 0.0, -1.0]])
-    rig = DEFAULT_RIG.replace(tolerance=0.3)
+    rig = DEFAULT_RIG.replace(tolerance=0.3)  # over 1 s, where 0.75 and 0.8 rad are near the held boundary
     s = rig_sensitivity(gains["C2"], rig, x0=X, t_final=1.0)
     assert set(s["fields"]) == set(TOLERANT_FIELDS) and s["tolerance"] == 0.3
     nom = ripjax.PAPER_PARAMS.to_dict()
