@@ -16,7 +16,8 @@ Training: ``sample_plants(P, 0.10, seed=100)`` x Sobol states (seed 1) of the va
 of plants) of the caught fraction.  The gradient uses the first ``--grad-states`` of the training states
 for its gradients and scores its iterates on all of them every 5 steps (inside its budget).  The design
 kept as ``rig_robust`` is the one with the better *training* score (no held-out data is used to choose).
-Evaluation (``ripjax.search.rig_measures.rig_measures``): 16 plants (seed 0, a disjoint draw) x 4096 Sobol states (seed 0).
+Evaluation (``ripjax.search.rig_measures.rig_measures``): 16 plants (seed 0, a disjoint draw) x 4096 Sobol
+states (seed 0).
 Writes, each file whole (temporary file, then rename): ``results/rig/{measures,robust_search,sensitivity}.json``,
 ``results/rig/robust_table.md``, ``results/rig/robust_comparison.png`` and the ``rig_robust`` entry of
 ``results/optimized_poles.json`` (``python scripts/package_data.py`` copies it into the package).

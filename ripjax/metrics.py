@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
@@ -72,6 +73,7 @@ __all__ = [
     "axis_reach",
     "reach_from_mask",
     "settling_time",
+    "settling_seconds",
     "held_interval",
 ]
 
@@ -359,8 +361,11 @@ def axis_reach(K: ArrayLike, axis: str = "x2", *, params: Params = PAPER_PARAMS,
 
 
 def settling_time(t: ArrayLike, x: ArrayLike, band: float = 0.02) -> float | None:
-    """2 % settling time: the last time ``|x1|`` or ``|x2|`` is outside ``band`` times the larger
-    initial angle, in s; ``None`` ("not settled") when the run is still outside the band at the end."""
+    """2 % settling time of recorded arrays ``t`` (T,), ``x`` (T, 4): the last time ``|x1|`` or ``|x2|`` is
+    outside ``band`` times the larger initial angle, in s; ``None`` ("not settled") when the run is still
+    outside the band at the end.  The library's own runs carry it from their reduction
+    (:attr:`Verdicts.settling_time`, ``Trajectory.settling_time``: the same numbers, tests/test_metrics.py);
+    this is for a log or another simulator's output."""
     x = np.asarray(x)
     t = np.asarray(t)
     ref = max(abs(x[0, 0]), abs(x[0, 1]))
@@ -371,6 +376,13 @@ def settling_time(t: ArrayLike, x: ArrayLike, band: float = 0.02) -> float | Non
     if last >= len(t) - 1:
         return None
     return float(t[last + 1])
+
+
+def settling_seconds(value: ArrayLike) -> float | None:
+    """One run's :attr:`Verdicts.settling_time` (or ``Trajectory.settling_time``) as a number, ``None`` for
+    NaN ("not settled"), as the result files write it."""
+    v = float(np.asarray(value))
+    return None if math.isnan(v) else v
 
 
 def held_interval(values: ArrayLike, ok: ArrayLike) -> tuple[float, float] | None:

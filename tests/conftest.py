@@ -240,6 +240,7 @@ SLOW_TESTS = {
         "test_bad_input_on_the_command_line_is_one_line_exit_2_and_nothing_written",
         "test_the_open_loop_response_matches_dop853_on_both_models"},
     "test_metrics.py": {"test_measures_of_c2", "test_one_verdict_everywhere",
+                        "test_one_settling_time_the_trajectory_the_verdicts_and_the_recorded_arrays",
         "test_the_boundary_check_agrees_with_dop853_for_the_caught_criterion"},
     "test_params.py": {"test_grad_and_vmap_over_params"},
     "test_place.py": {"test_every_traced_calling_style_agrees_with_the_concrete_gain",

@@ -45,6 +45,24 @@ def test_verdicts_agree_with_dop853_and_the_definitions(gains, x0):
         assert v.verdict[0] == FELL and v.event_time[0] > 0
 
 
+def test_one_settling_time_the_trajectory_the_verdicts_and_the_recorded_arrays(gains):
+    """Trajectory.settling_time and Verdicts.settling_time come from the run's one reduction; the numpy
+    settling_time of the stored t, x (the function for logs) gives the same numbers, None where NaN."""
+    from ripjax.metrics import settling_seconds
+    from ripjax.search.problem import sobol_states
+
+    X = np.concatenate([sobol_states(45, seed=4) * 0.4, [[0.0, 0.0, 0.0, 0.0], [0.0, 1.2, 0.0, 0.0]]])
+    for name in ("C1", "C2"):
+        tr = ripjax.simulate(gains[name], X)
+        v = verdicts(gains[name], X)
+        t = np.asarray(tr.t)
+        recorded = [settling_time(t, np.asarray(tr.x[k])) if bool(v.held[k]) else None for k in range(len(X))]
+        mine = [settling_seconds(s) for s in tr.settling_time]
+        assert mine == recorded == [settling_seconds(s) for s in v.settling_time]
+        kinds = {None if r is None else ("zero" if r == 0 else "positive") for r in recorded}
+        assert kinds == {None, "zero", "positive"}  # never out of the band, settled later, and not settled
+
+
 def test_arm_limit_and_tolerances(gains):
     x0 = [[0.0, 0.5, 0.0, 0.0]]
     v = verdicts(gains["C2"], x0)

@@ -13,9 +13,9 @@ import pytest
 from matplotlib.figure import Figure
 
 from ripjax import PAPER_PARAMS
+from ripjax.cli.report import make_report
 from ripjax.search.measures import REGION_PLANE, controller_measures
 from ripjax.viz import report as report_module
-from ripjax.cli.report import make_report
 from ripjax.viz.report import build_report, check_reproduction_dir
 from ripjax.viz.screenshot import find_chromium, page_width, screenshot
 

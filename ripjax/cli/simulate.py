@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
         return _run_rig(args, params, controllers, starts, K, rig)
 
     from ..closed_loop import simulate
-    from ..metrics import HELD, settled_mask, settling_time
+    from ..metrics import HELD, settled_mask, settling_seconds
     from ..viz.plots import plot_responses
 
     settings = {"x0": starts, "u_max": args.u_max, "t_final": args.t_final, "dt": args.dt}
@@ -145,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
                                       [f"ripjax simulate --log: {c.label} from x(0) = {x0}, ideal loop (the input is "
                                        "the continuous law sampled at each RK4 step)"])
                         files.append(log_name(name))
-                    settle = settling_time(t, x) if o["code"] == HELD else None
+                    settle = settling_seconds(tr.settling_time[k])  # None: not held, or not settled by t_f
                     caught = bool(o["code"] == HELD and settled_mask(x[-1]))  # held and back home at t_f
                     results[name] = {"controller": c.label, "x0": x0, "MP_rad": o["MP_rad"], "verdict": o["verdict"],
                                      "caught": caught, "fell": o["code"] != HELD, "event_time_s": o["event_time_s"],
@@ -220,7 +220,7 @@ def _run_rig(args, params, controllers, starts, K, rig) -> int:
     import numpy as np
 
     from ..closed_loop import VERDICTS
-    from ..metrics import HELD, settling_time
+    from ..metrics import HELD, settling_seconds
     from ..rig import rig_trace, rig_verdicts
     from ..viz.plots import plot_responses
     from ..viz.rig_plots import RigRun, plot_rig_response
@@ -260,7 +260,7 @@ def _run_rig(args, params, controllers, starts, K, rig) -> int:
                                        "x1, x2: the encoder readings at t; u: the voltage held over [t, t + Ts)"])
                         files.append(log_name(name))
                     held = code == HELD
-                    settle = settling_time(t, x) if held else None
+                    settle = settling_seconds(v.settling_time[k])  # the rig's own reduction, as rig_verdicts
                     results[name] = {"controller": c.label, "x0": x0, "MP_rad": float(v.mp[k]),
                                      "verdict": VERDICTS[code], "caught": bool(v.caught[k]), "fell": not held,
                                      "event_time_s": ev, **until_event(t, x, u, ev),

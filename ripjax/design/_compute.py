@@ -22,7 +22,7 @@ import numpy as np
 import ripjax
 
 # --- internal imports (the layered layout): the only place the designer names ripjax's internals ---
-from ripjax.metrics import FAIL_ANGLE, Category, axis_reach, categories, settling_time, verdicts
+from ripjax.metrics import FAIL_ANGLE, Category, axis_reach, categories, settling_seconds, settling_time, verdicts
 from ripjax.poles import resolve_poles
 from ripjax.search.driver import SearchState, run_gradient
 from ripjax.search.gradient import IdealProblem, SearchSettings, gain_from_theta, make_value_and_grad
@@ -51,6 +51,7 @@ __all__ = [
     "gain_from_theta",
     "make_value_and_grad",
     "settling_time",
+    "settling_seconds",
     "poles_to_theta",
     "reach_line",
     "reach_from_held",

@@ -284,7 +284,7 @@ class Engine:
         t, x, u = cp.trajectory(K, x0, params=s.params, u_max=s.u_max, t_final=s.t_final, dt=s.dt)
         v = cp.verdicts(K, x0[None], params=s.params, u_max=s.u_max, t_final=s.t_final, dt=s.dt)
         held, caught, mp = bool(v.held[0]), bool(v.caught[0]), float(v.mp[0])
-        settle = cp.settling_time(t, x) if held else None
+        settle = cp.settling_seconds(v.settling_time[0])  # None: fell, or not settled by t_f
         ev = float(np.asarray(v.event_time)[0])
         fell_at = None if held or not math.isfinite(ev) else ev
         # after a fall the pendulum spins and the numbers stop meaning anything: peak |u| up to the fall

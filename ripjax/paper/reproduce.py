@@ -31,7 +31,7 @@ import numpy as np
 from .._version import version
 from ..closed_loop import Trajectory, simulate
 from ..linearize import controllability_rank, linearize, open_loop_poles
-from ..metrics import FAIL_ANGLE, axis_grid, axis_states, reach_from_mask, settling_time, verdicts
+from ..metrics import FAIL_ANGLE, axis_grid, axis_states, reach_from_mask, settling_seconds, verdicts
 from ..params import PAPER_PARAMS, Params
 from . import printed as paper
 from .experiments import ExperimentResult, paper_gains, run_experiment
@@ -221,9 +221,9 @@ def _responses(gains: dict, params: Params, t_final: float, dt: float):
             runs = []
             for k, d in enumerate(RESPONSE_STARTS):
                 one = Trajectory(t, np.asarray(tr.x[k]), np.asarray(tr.u[k]), np.asarray(tr.verdict[k]),
-                                 np.asarray(tr.event_time[k]), np.asarray(tr.mp[k]))
+                                 np.asarray(tr.event_time[k]), np.asarray(tr.mp[k]), np.asarray(tr.settling_time[k]))
                 runs.append(one)
-                settle[f"exp{number}_{name}_{d}"] = None if bool(one.fell) else settling_time(t, one.x)
+                settle[f"exp{number}_{name}_{d}"] = settling_seconds(one.settling_time)
             responses[number][name] = runs
     return responses, settle
 

@@ -3,11 +3,13 @@
 The public face (each name imported on first use): the design space
 (:class:`~ripjax.search.space.DesignBox`, ``theta`` <-> poles), the states
 (:class:`~ripjax.search.problem.RegionBox`, :func:`~ripjax.search.problem.sobol_states`) and measures of a
-result (:func:`~ripjax.search.measures.controller_measures`, the report's; :func:`~ripjax.search.rig_measures.rig_measures`
-on sampled plants), the driver (:func:`~ripjax.search.driver.run_gradient`, :func:`~ripjax.search.driver.run_zeroth_order`,
+result (:func:`~ripjax.search.measures.controller_measures`, the report's;
+:func:`~ripjax.search.rig_measures.rig_measures` on sampled plants), the driver
+(:func:`~ripjax.search.driver.run_gradient`, :func:`~ripjax.search.driver.run_zeroth_order`,
 :class:`~ripjax.search.driver.SearchState`), the searches (:func:`~ripjax.search.gradient.run_search` on
 the ideal loop, :func:`~ripjax.search.hybrid.run_hybrid` (the default: gradient first, CMA-ES to finish),
-:func:`~ripjax.search.population.run_population`, :class:`~ripjax.search.boundary.BoundaryProblem` (the boundary-integral gradient of the hard caught fraction), :func:`~ripjax.search.baselines.run_baseline`,
+:func:`~ripjax.search.population.run_population`, :class:`~ripjax.search.boundary.BoundaryProblem` (the
+boundary-integral gradient of the hard caught fraction), :func:`~ripjax.search.baselines.run_baseline`,
 :func:`~ripjax.search.robust.run_robust_gradient`
 and :func:`~ripjax.search.robust.run_robust_cmaes` on the rig) and the objective's pieces the benchmarks
 time (:func:`~ripjax.search.gradient.make_value_and_grad`, :func:`~ripjax.search.surrogate.surrogate_batch`).

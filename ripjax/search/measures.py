@@ -30,7 +30,8 @@ if TYPE_CHECKING:
     from ..metrics import Verdicts
 
 __all__ = ["controller_measures", "plane_categories", "region_categories", "region_plane_axes", "limit_key",
-           "search_figure_measures", "search_response", "report_measures", "ReportMeasures", "LIMITS", "SWEEP_ANGLES", "REGION_PLANE", "SEARCH_PLANES",
+           "search_figure_measures", "search_response", "report_measures", "ReportMeasures", "LIMITS", "SWEEP_ANGLES",
+           "REGION_PLANE", "SEARCH_PLANES",
            "RESPONSE_DEPTHS", "REGION_KEYS", "RESPONSE_LABELS"]
 
 LIMITS = (None, 10.0)
@@ -202,8 +203,7 @@ def controller_measures(pole_sets: dict, params: Params, *, limits: Iterable[flo
     * ``sweep``, ``sweep_caught``: MP and caught over :data:`SWEEP_ANGLES` (pendulum starts);
     * ``regions``: (ny, nx) categories over :data:`REGION_PLANE` with ``region_points = (nx, ny)``.
     """
-    from ..closed_loop import simulate
-    from ..metrics import settling_time, verdicts
+    from ..metrics import settling_seconds, verdicts
     from ..place import place
 
     A, B, _, _ = _linearize_jit(params)
@@ -226,9 +226,7 @@ def controller_measures(pole_sets: dict, params: Params, *, limits: Iterable[flo
                 step(f"measures of {name} ({k + 1} of {len(pole_sets)} pole sets, {limit}): {x0.shape[0]} starts"
                      + (" (compiles first)" if k == 0 else ""))
             v = verdicts(K, x0, u_max=u_max, **kw)
-            tr = simulate(K, [0.0, 0.3, 0.0, 0.0], u_max=u_max, **kw)
-            fell03 = int(v.verdict[k03]) != 0
-            settling = None if fell03 else settling_time(np.asarray(tr.t), np.asarray(tr.x))
+            settling = settling_seconds(v.settling_time[k03])  # None: fell, or not settled by t_f
             by_limit[limit_key(u_max)] = _limit_measures(v, part, k03, d2, d1, settling, u_max, region_points)
         out[name] = {"K": K.tolist(), "by_limit": by_limit}
     return out

@@ -21,6 +21,7 @@ from .style import save
 
 if TYPE_CHECKING:
     import os
+
     from matplotlib.figure import Figure
 
 __all__ = ["FIGURE_FILES", "mp_figure", "response_figure", "write_figures"]
