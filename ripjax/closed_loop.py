@@ -394,7 +394,11 @@ def _trajectory_single(loop: ClosedLoop, x0, n_steps):
     out, xs = rollout(loop, x0, n_steps, OutcomeReduction(loop), freeze_angle=jnp.inf, store=True)
     xs = jnp.concatenate([x0[None], xs], axis=0)
     us = jax.vmap(lambda x: loop.control((x[0], x[1], x[2], x[3])))(xs)
-    return xs, us, out.verdict, out.event_step, out.mp, out.last_out
+    # the settling time (last_out + 1) dt in the working precision, the product t itself is made of:
+    # t[last_out + 1]; NaN when not held or still outside the band at t_f
+    settled = (out.verdict == HELD) & (out.last_out < n_steps)
+    settle = jnp.where(settled, (out.last_out + 1).astype(loop.dt.dtype) * loop.dt, jnp.nan)
+    return xs, us, out.verdict, out.event_step, out.mp, settle
 
 
 @jax.jit(static_argnames=("n_steps",))
@@ -432,12 +436,9 @@ def simulate(K: ArrayLike, x0: ArrayLike, *, params: Params = PAPER_PARAMS, t_fi
     loop = make_loop(K, params=params, dt=dt, u_max=u_max, x_ref=x_ref)
     x0 = _checks.states("x0", x0, loop.K.dtype)
     batch = x0.reshape(-1, 4)
-    xs, us, verdict, ev, mp, last_out = _trajectory_batch(loop, batch, n_steps=n_steps)
+    xs, us, verdict, ev, mp, settle = _trajectory_batch(loop, batch, n_steps=n_steps)
     t = jnp.arange(n_steps + 1, dtype=x0.dtype) * loop.dt
     ev_t = jnp.where(ev >= 0, ev.astype(x0.dtype) * loop.dt, jnp.nan)
-    # (last_out + 1) dt in the working precision, the product t itself is made of: t[last_out + 1]
-    held_out = (verdict == HELD) & (last_out < n_steps)
-    settle = jnp.where(held_out, (last_out + 1).astype(x0.dtype) * loop.dt, jnp.nan)
     lead = x0.shape[:-1]
     return Trajectory(
         t,

@@ -57,7 +57,6 @@ __all__ = [
     "reach_from_held",
     "resolve_poles",
     "run_gradient",
-    "settling_time",
     "sobol_states",
     "theta_to_poles",
     "trajectory",
