@@ -7,7 +7,9 @@ import pytest
 from PIL import Image
 
 import ripjax
+from ripjax.errors import InputError
 from ripjax.viz.animate import animate, fall_times, frame_indices, render_animation
+from ripjax.viz.plots import Run
 
 
 def test_frame_indices_subsample_to_real_time():
@@ -49,24 +51,28 @@ def test_frames_change_over_time(gif):
 
 def test_a_trajectory_brings_its_own_verdict(gif):
     """A Trajectory's fall is its verdict's event_time (one verdict everywhere), not one viz derives; the
-    (x, u) pair of the same run falls at the first sample with |x2| >= pi, within a step of it."""
+    same run as a Run carries the same time, and as a bare (x, u) pair it is refused."""
     _, _, runs = gif
     c1 = runs["C1"]
     assert int(c1.verdict) != ripjax.closed_loop.HELD  # C1 falls from 0.7 rad
     falls = fall_times(c1.t, runs)
     assert falls["C2"] is None and falls["C1"] == float(c1.event_time)
-    pair = fall_times(c1.t, {"C1": (c1.x, c1.u)})["C1"]
-    assert abs(pair - float(c1.event_time)) <= 1e-3 + 1e-9
+    assert fall_times(c1.t, {"C1": Run(c1.x, c1.u, c1.event_time)}) == {"C1": float(c1.event_time)}
+    with pytest.raises(InputError, match=r"^run 'C1': a run to draw must be a Trajectory or Run\(x, u, event_time\)"
+                                         r".*got an \(x, u\) pair: viz does not derive fall times$"):
+        fall_times(c1.t, {"C1": (c1.x, c1.u)})
 
 
 def test_render_checks_its_input(tmp_path):
     t = np.linspace(0, 1, 11)
     x, u = np.zeros((11, 4)), np.zeros(11)
-    with pytest.raises(ValueError, match="expected x of shape"):
-        render_animation(t, {"a": (x[:5], u)}, tmp_path / "a.gif")
-    with pytest.raises(ValueError, match="1 to 3 controllers"):
-        render_animation(t, {k: (x, u) for k in "abcd"}, tmp_path / "a.gif")
-    with pytest.raises(ValueError, match="fps must be positive"):
+    with pytest.raises(InputError, match=r"^run 'a': a run on 11 time points needs x of shape \(11, 4\)"):
+        render_animation(t, {"a": Run(x[:5], u, None)}, tmp_path / "a.gif")
+    with pytest.raises(InputError, match="1 to 3 controllers"):
+        render_animation(t, {k: Run(x, u, None) for k in "abcd"}, tmp_path / "a.gif")
+    with pytest.raises(InputError, match=r"^run 'a': .*got an \(x, u\) pair"):
+        render_animation(t, {"a": (x, u)}, tmp_path / "a.gif")
+    with pytest.raises(InputError, match="fps must be positive"):
         frame_indices(t, 0)
     assert not (tmp_path / "a.gif").exists()
 
@@ -77,25 +83,26 @@ def _red_pixels(frame) -> int:
     return int(((r > 170) & (r - g > 70) & (r - b > 70)).sum())  # tab:red (214, 39, 40), antialiased text too
 
 
-def _last_frame(path):
+def _frame(path, k):
     im = Image.open(path)
-    im.seek(im.n_frames - 1)
+    im.seek(k)
     return im
 
 
-def test_a_falling_run_is_marked(tmp_path):
+def test_a_falling_run_is_marked_at_the_time_given(tmp_path):
+    """The status "fell at t = ..." appears from the fall time the run brings, not from when |x2| reaches
+    pi (0.84 s here): one swing drawn with the fall given at 0.6 s and at 0.9 s (as two verdicts might
+    say) is the same picture up to 0.5 s, and at 0.75 s only the first says "fell" (in red)."""
     t = np.linspace(0, 1, 101)
     x = np.zeros((101, 4))
     x[:, 1] = np.linspace(0, 1.2 * math.pi, 101)  # reaches pi at t = 0.84 s (sample 84)
-    held = x.copy()
-    held[:, 1] = np.linspace(0, 0.9 * math.pi, 101)  # the same swing, stopping short of pi
-    assert fall_times(t, {"falls": (x, np.zeros(101)), "holds": (held, np.zeros(101))}) == {
-        "falls": pytest.approx(0.84), "holds": None}
+    runs = {"at 0.6 s": Run(x, np.zeros(101), 0.6), "at 0.9 s": Run(x, np.zeros(101), 0.9)}
+    assert fall_times(t, runs) == {"at 0.6 s": 0.6, "at 0.9 s": 0.9}
     kw = dict(fps=4, dpi=60, params=ripjax.PAPER_PARAMS)
-    falls = render_animation(t, {"falls": (x, np.zeros(101))}, tmp_path / "f.gif", **kw)
-    holds = render_animation(t, {"holds": (held, np.zeros(101))}, tmp_path / "h.gif", **kw)
-    # the last frame (t = 1 s) says "fell at t = 0.84 s" in red: red pixels appear that the first frame
-    # lacks; the run that held shows its state in grey to the end (no red appears)
-    gain_falls = _red_pixels(_last_frame(falls)) - _red_pixels(Image.open(falls))
-    gain_holds = _red_pixels(_last_frame(holds)) - _red_pixels(Image.open(holds))  # the moving rod covers less red
-    assert gain_falls > 100 and gain_falls > 3 * abs(gain_holds)
+    early = render_animation(t, {"run": runs["at 0.6 s"]}, tmp_path / "early.gif", **kw)
+    late = render_animation(t, {"run": runs["at 0.9 s"]}, tmp_path / "late.gif", **kw)
+    rgb = lambda path, k: np.asarray(_frame(path, k).convert("RGB"))  # noqa: E731  frames at t = 0, 0.25, ... 1 s
+    assert all(np.array_equal(rgb(early, k), rgb(late, k)) for k in range(3))  # t <= 0.5 s: neither fell yet
+    gain = _red_pixels(_frame(early, 3)) - _red_pixels(_frame(late, 3))  # t = 0.75 s: "fell at t = 0.60 s"
+    assert gain > 50
+    assert abs(_red_pixels(_frame(early, 4)) - _red_pixels(_frame(late, 4))) < gain / 2  # t = 1 s: both fell

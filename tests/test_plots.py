@@ -7,9 +7,11 @@ import pytest
 
 import ripjax
 from ripjax.closed_loop import FELL, HELD, Trajectory
+from ripjax.errors import InputError
 from ripjax.metrics import Category, verdicts
 from ripjax.viz.plots import (
     FAIL_COLOR,
+    Run,
     controller_color,
     outcome_categories,
     plot_mp_lines,
@@ -47,7 +49,7 @@ def test_a_fallen_run_never_sets_the_scale_and_its_fall_is_marked(as_trajectory)
     x, u = _fallen_run()
     k = int(np.argmax(x[:, 1] >= math.pi))
     fallen = Trajectory(T, x, u, np.asarray(FELL), np.asarray(T[k]), np.asarray(2 * math.pi)) if as_trajectory \
-        else (x, u)
+        else Run(x, u, T[k])
     held = _held_run()
     fig = plot_responses(T, {"C1": [fallen], "C2": [held]}, ["start"])
     arm, pend, volt = fig.axes[:3]
@@ -67,6 +69,45 @@ def test_a_fallen_run_never_sets_the_scale_and_its_fall_is_marked(as_trajectory)
     crosses = [line for line in pend.get_lines() if line.get_marker() == "x"]
     assert len(crosses) == 1 and crosses[0].get_color() == FAIL_COLOR
     assert crosses[0].get_xdata()[0] == pytest.approx(T[k])
+
+
+def test_the_fall_drawn_is_the_one_given_not_one_viz_derives():
+    """One verdict everywhere (issue 19, item 3): the cross, the dotted line and the note sit at the
+    caller's event time (here 1.5 s, as a rig's verdict on its own grid might say), not at the first
+    sample with |x2| >= pi (2.0 s), which viz no longer computes."""
+    x, u = _fallen_run(t_fall=2.0)
+    assert T[int(np.argmax(np.abs(x[:, 1]) >= math.pi))] == pytest.approx(2.0)
+    fig = plot_responses(T, {"C1": [Run(x, u, 1.5)], "C2": [_held_run()]}, ["start"])
+    arm, pend, volt = fig.axes[:3]
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert "C1 fell at t = 1.50 s" in texts and not any("2.00" in t for t in texts)
+    for ax in (arm, pend, volt):
+        crosses = [line for line in ax.get_lines() if line.get_marker() == "x"]
+        assert len(crosses) == 1 and crosses[0].get_xdata()[0] == pytest.approx(1.5)
+        marks = [line for line in ax.get_lines() if line.get_linestyle() == ":"]
+        assert [line.get_xdata()[0] for line in marks] == [pytest.approx(1.5)]
+    solid = [line.get_xdata() for line in arm.get_lines()
+             if line.get_color() == controller_color("C1") and line.get_alpha() is None]
+    assert max(np.max(d) for d in solid if len(d)) == pytest.approx(1.5)  # solid up to the given fall
+    # NaN or None: held, whatever x does
+    for held in (None, math.nan):
+        fig = plot_responses(T, {"C1": [Run(x, u, held)]}, ["start"])
+        assert not any("fell" in t.get_text() for ax in fig.axes for t in ax.texts)
+
+
+@pytest.mark.parametrize("run,words", [
+    ("pair", r"^a run to draw must be a Trajectory or Run\(x, u, event_time\) with the library's fall time "
+             r"\(None if it held\), got an \(x, u\) pair: viz does not derive fall times$"),
+    ("late", r"^event_time must lie on the time grid \[0, 5\] s \(or be None: held\), got 6$"),
+    ("text", r"^event_time must be a number of seconds, NaN or None, got 'soon'$"),
+    ("short", r"^a run on 501 time points needs x of shape \(501, 4\) and u of shape \(501,\), got \(500, 4\)"),
+], ids=["pair", "late", "text", "short"])
+def test_a_run_without_its_fall_time_is_refused_in_one_line(run, words):
+    x, u = _fallen_run()
+    bad = {"pair": (x, u), "late": Run(x, u, 6.0), "text": Run(x, u, "soon"), "short": Run(x[1:], u, None)}[run]
+    with pytest.raises(InputError, match=words) as err:
+        plot_responses(T, {"C1": [bad]}, ["start"])
+    assert "\n" not in str(err.value)
 
 
 def test_responses_that_all_hold_have_no_fall_marks():

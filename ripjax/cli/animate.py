@@ -82,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from ..closed_loop import simulate
     from ..metrics import settled_mask
     from ..viz.animate import frame_indices, render_animation
+    from ..viz.plots import Run
 
     settings = {"x0": x0, "u_max": u_max, "t_final": args.t_final, "dt": args.dt, "fps": args.fps,
                 "dpi": args.dpi}
@@ -93,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
             if rig is None:
                 tr = simulate(K[c.label], x0, params=params, t_final=args.t_final, dt=args.dt, u_max=args.u_max)
                 t = np.asarray(tr.t)
-                runs[c.label] = (np.asarray(tr.x), np.asarray(tr.u))
+                runs[c.label] = tr  # its verdict's event_time is the fall drawn
                 o = outcome(tr)
                 caught = bool(o["verdict"] == "held" and settled_mask(np.asarray(tr.x)[-1]))
             else:
@@ -105,10 +106,10 @@ def run(args: argparse.Namespace) -> int:
                 tr = rig_trace(K[c.label], x0, rig=rig, params=params, t_final=args.t_final, dt=args.dt)
                 v = rig_verdicts(K[c.label], x0, rig=rig, params=params, t_final=args.t_final, dt=args.dt)
                 t = np.asarray(tr.t)
-                runs[c.label] = (np.asarray(tr.x), np.asarray(tr.u_t))
                 ev = float(v.event_time)
                 o = {"verdict": VERDICTS[int(v.verdict)], "MP_rad": float(v.mp),
                      "event_time_s": None if math.isnan(ev) else ev}
+                runs[c.label] = Run(tr.x, tr.u_t, o["event_time_s"])  # the fall of the rig's verdict
                 caught = bool(v.caught)
             results[c.label] = {"MP_rad": o["MP_rad"], "verdict": o["verdict"], "fell": o["verdict"] != "held",
                                 "caught": caught, "event_time_s": o["event_time_s"]}

@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..closed_loop import simulate
     from ..metrics import HELD, settled_mask, settling_seconds
-    from ..viz.plots import plot_responses
+    from ..viz.plots import Run, plot_responses
 
     settings = {"x0": starts, "u_max": args.u_max, "t_final": args.t_final, "dt": args.dt}
     trajs, files, results = {}, [], {}
@@ -131,8 +131,8 @@ def run(args: argparse.Namespace) -> int:
                 runs = []
                 for k, x0 in enumerate(starts):
                     x, u = np.asarray(tr.x[k], dtype=np.float64), np.asarray(tr.u[k], dtype=np.float64)
-                    runs.append((x, u))
                     o = outcome(tr, k)
+                    runs.append(Run(x, u, o["event_time_s"]))  # the fall of the run's verdict
                     status = np.where(t >= (np.inf if o["event_time_s"] is None else o["event_time_s"]),
                                       STATUS[o["code"]], STATUS[HELD])
                     name = f"trajectory_{c.slug}.csv" if len(starts) == 1 else f"trajectory_{c.slug}_x0-{k + 1}.csv"
@@ -222,7 +222,7 @@ def _run_rig(args, params, controllers, starts, K, rig) -> int:
     from ..closed_loop import VERDICTS
     from ..metrics import HELD, settling_seconds
     from ..rig import rig_trace, rig_verdicts
-    from ..viz.plots import plot_responses
+    from ..viz.plots import Run, plot_responses
     from ..viz.rig_plots import RigRun, plot_rig_response
 
     u_max = rig_u_max(rig)
@@ -241,9 +241,9 @@ def _run_rig(args, params, controllers, starts, K, rig) -> int:
                 runs = []
                 for k, x0 in enumerate(starts):
                     x, u = np.asarray(tr.x[k], dtype=np.float64), np.asarray(tr.u_t[k], dtype=np.float64)
-                    runs.append((x, u))
                     code, ev = int(v.verdict[k]), float(v.event_time[k])
                     ev = None if math.isnan(ev) else ev
+                    runs.append(Run(x, u, ev))  # the fall of rig_verdicts' verdict for this start
                     status = np.where(t >= (np.inf if ev is None else ev), STATUS[code], STATUS[HELD])
                     sample = np.full((t.size, len(RIG_COLUMNS)), np.nan)
                     rows_k = np.arange(tr.t_k.size) * n_sub

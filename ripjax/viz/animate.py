@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from ..errors import InputError
 from ..params import PAPER_PARAMS, Params
 from .style import FAIL_COLOR
 
@@ -42,9 +43,9 @@ def frame_indices(t: ArrayLike, fps: float) -> np.ndarray:
     """Indices into the uniform time grid ``t`` nearest to ``0, 1/fps, 2/fps, ...`` up to ``t[-1]``."""
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size < 2:
-        raise ValueError(f"t must be a 1-D time grid with at least 2 points, got shape {t.shape}")
+        raise InputError(f"t must be a 1-D time grid with at least 2 points, got shape {t.shape}")
     if not fps > 0:
-        raise ValueError(f"fps must be positive, got {fps!r}")
+        raise InputError(f"fps must be positive, got {fps!r}")
     dt = (t[-1] - t[0]) / (t.size - 1)
     times = np.arange(0.0, t[-1] - t[0] + 1e-9, 1.0 / fps)
     idx = np.clip(np.round(times / dt).astype(int), 0, t.size - 1)
@@ -52,27 +53,26 @@ def frame_indices(t: ArrayLike, fps: float) -> np.ndarray:
 
 
 def _check_runs(t, runs) -> dict:
-    """``{label: (x, u, fall time)}`` of ``runs`` (a :class:`~ripjax.closed_loop.Trajectory` or an ``(x, u)``
-    pair each, see :func:`~ripjax.viz.responses.run_arrays`), their shapes checked against ``t``."""
+    """``{label: (x, u, fall time)}`` of ``runs`` (a :class:`~ripjax.closed_loop.Trajectory` or a
+    :class:`~ripjax.viz.responses.Run` each, checked against ``t`` by :func:`~ripjax.viz.responses.run_arrays`)."""
     from .responses import run_arrays
 
     if not runs or len(runs) > 3:
-        raise ValueError(f"render_animation draws 1 to 3 controllers, got {len(runs)}")
+        raise InputError(f"render_animation draws 1 to 3 controllers, got {len(runs)}")
     data = {}
     for label, run in runs.items():
-        x, u = (np.asarray(a, dtype=float) for a in ((run.x, run.u) if hasattr(run, "event_time") else run))
-        if x.shape != (t.size, 4) or u.shape != (t.size,):
-            raise ValueError(f"run {label!r}: expected x of shape ({t.size}, 4) and u of shape ({t.size},), "
-                             f"got {x.shape} and {u.shape}")
-        data[label] = run_arrays(run, t)
+        try:
+            data[label] = run_arrays(run, t)
+        except InputError as e:
+            raise InputError(f"run {label!r}: {e}") from None
     return data
 
 
 def fall_times(t: ArrayLike, runs: dict) -> dict:
-    """``{label: time}`` at which each run of ``runs`` (``{label: Trajectory or (x, u)}``) fell or blew up,
-    ``None`` where it held: the times :func:`render_animation` marks "fell at t = ...".  A
-    :class:`~ripjax.closed_loop.Trajectory` brings its own verdict (its ``event_time``); for an ``(x, u)``
-    pair it is the first sample with ``|x2| >= pi`` or a non-finite value."""
+    """``{label: time}`` at which each run of ``runs`` (``{label: Trajectory or Run}``) fell or blew up,
+    ``None`` where it held: the times :func:`render_animation` marks "fell at t = ...", as the runs give
+    them (a :class:`~ripjax.closed_loop.Trajectory`'s verdict and ``event_time``, a
+    :class:`~ripjax.viz.responses.Run`'s ``event_time``); viz derives none."""
     t = np.asarray(t, dtype=float)
     return {label: fell for label, (_, _, fell) in _check_runs(t, runs).items()}
 
@@ -94,8 +94,10 @@ def render_animation(
     Args:
         t: (T,) uniform time grid (s).
         runs: one entry per controller (1 to 3 of them, drawn left to right): a
-            :class:`~ripjax.closed_loop.Trajectory` (:func:`ripjax.simulate`'s) or an ``(x (T, 4), u (T,))``
-            pair (the rig's trace: its true state and held voltage); see :func:`fall_times` for the fall.
+            :class:`~ripjax.closed_loop.Trajectory` (:func:`ripjax.simulate`'s) or a
+            :class:`~ripjax.viz.responses.Run` ``(x (T, 4), u (T,), event_time)`` (the rig's trace: its true
+            state, held voltage and the fall time of :func:`ripjax.rig.rig_verdicts`); the fall drawn is
+            the one given (:func:`fall_times`).
         path: the GIF to write (its folder must exist).
         params: plant parameters (arm length ``r`` and pendulum length ``2L`` set the drawing).
         fps: frames per second of simulated time; the GIF plays in real time.
@@ -321,7 +323,7 @@ def animate(trajectories: dict, path: str | os.PathLike[str], *, params: Params 
         >>> animate(runs, "c1_vs_c2.gif")  # doctest: +SKIP
     """
     if not trajectories:
-        raise ValueError("animate draws 1 to 3 controllers, got 0")
+        raise InputError("animate draws 1 to 3 controllers, got 0")
     t = np.asarray(next(iter(trajectories.values())).t, dtype=float)
     return render_animation(t, trajectories, path, params=params, fps=fps, u_max=u_max, title=title, dpi=dpi,
                             progress=progress)

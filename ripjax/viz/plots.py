@@ -4,7 +4,8 @@ plotting modules, each of one concept.
 * ``style.py``: colours (C1 blue, C2 black, red kept for failure), labels, :func:`new_figure`,
   :func:`save`;
 * ``mp_plots.py``: MP against the start (:func:`plot_mp_sweep`, :func:`plot_mp_lines`);
-* ``responses.py``: responses against time (:func:`plot_responses`, :func:`run_arrays`);
+* ``responses.py``: responses against time (:func:`plot_responses`; a run is a Trajectory or a
+  :class:`Run` with its fall time, checked by :func:`run_arrays`);
 * ``regions.py``: region maps and their categories (:func:`plot_region_map`,
   :func:`plot_region_maps`, :func:`outcome_categories`).
 
@@ -23,13 +24,14 @@ from .regions import (
     plot_region_maps,
     region_legend_handles,
 )
-from .responses import plot_responses, run_arrays
+from .responses import Run, plot_responses, run_arrays
 from .style import FAIL_COLOR, controller_color, new_figure, poles_label, save
 
 __all__ = [
     "FAIL_COLOR",
     "Category",
     "OUTCOME_LABELS",
+    "Run",
     "controller_color",
     "new_figure",
     "plot_mp_sweep",

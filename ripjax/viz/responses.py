@@ -4,38 +4,75 @@ up to its fall, faded a moment after it, and the scales come from the runs that 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from matplotlib.lines import Line2D
 
 from ..closed_loop import FAIL_ANGLE, HELD
+from ..errors import InputError
 from .style import FAIL_COLOR, _colors, new_figure
 
 if TYPE_CHECKING:
-    from typing import Any
-
     from matplotlib.figure import Figure
     from numpy.typing import ArrayLike
 
-__all__ = ["plot_responses", "run_arrays"]
+__all__ = ["Run", "plot_responses", "run_arrays"]
 
 _UNITS = ("rad", "rad", "V")
 _FALL_TAIL_S = 0.25
 """How long a fallen run is drawn (faded) after its fall."""
 
 
+class Run(NamedTuple):
+    """One run to draw, with its fall time given by the caller (viz derives none, issue 19 item 3).
+
+    Attributes:
+        x: (T, 4) the state on the time grid.
+        u: (T,) the input on the time grid.
+        event_time: when the run fell or blew up (s), as the library's verdict says (a
+            :class:`~ripjax.closed_loop.Trajectory`'s or :class:`~ripjax.metrics.Verdicts`' ``event_time``,
+            :func:`ripjax.rig.rig_verdicts` for a rig trace); ``None`` or NaN: it held.
+    """
+
+    x: Any
+    u: Any
+    event_time: float | None
+
+
 def run_arrays(run: Any, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, float | None]:
-    """``(x, u, event_time)`` of a run given as a :class:`~ripjax.closed_loop.Trajectory` or an ``(x, u)``
-    pair on the time grid ``t``; ``event_time`` is when the run fell (``|x2|`` first reached pi) or blew
-    up (a non-finite sample), ``None`` if it held."""
-    if hasattr(run, "event_time"):
-        x, u = np.asarray(run.x, dtype=float), np.asarray(run.u, dtype=float)
-        ev = float(np.asarray(run.event_time))
-        return x, u, (None if math.isnan(ev) or int(np.asarray(run.verdict)) == HELD else ev)
-    x, u = (np.asarray(a, dtype=float) for a in run)
-    bad = (np.abs(x[:, 1]) >= FAIL_ANGLE) | ~np.isfinite(x).all(axis=1) | ~np.isfinite(u)
-    return x, u, (float(t[int(np.argmax(bad))]) if bad.any() else None)
+    """``(x, u, event_time)`` of a run given as a :class:`~ripjax.closed_loop.Trajectory` (its verdict and
+    ``event_time``) or a :class:`Run` / ``(x, u, event_time)`` triple, checked against the time grid ``t``:
+    ``x`` of shape (T, 4), ``u`` (T,), ``event_time`` a time on the grid's span or ``None`` / NaN (held,
+    returned as ``None``).  The fall time is the caller's, never derived from ``x``: an ``(x, u)`` pair is
+    refused with an :class:`~ripjax.errors.InputError`."""
+    t = np.asarray(t, dtype=float)
+    if hasattr(run, "verdict") and hasattr(run, "event_time"):  # a Trajectory
+        x, u, ev = run.x, run.u, (math.nan if int(np.asarray(run.verdict)) == HELD else run.event_time)
+    elif isinstance(run, tuple) and len(run) == 3:
+        x, u, ev = run
+    elif isinstance(run, tuple) and len(run) == 2:
+        raise InputError("a run to draw must be a Trajectory or Run(x, u, event_time) with the library's fall "
+                         "time (None if it held), got an (x, u) pair: viz does not derive fall times")
+    else:
+        raise InputError(f"a run to draw must be a Trajectory or Run(x, u, event_time), got {type(run).__name__}")
+    x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+    if x.shape != (t.size, 4) or u.shape != (t.size,):
+        raise InputError(f"a run on {t.size} time points needs x of shape ({t.size}, 4) and u of shape "
+                         f"({t.size},), got {x.shape} and {u.shape}")
+    ev = None if ev is None else _time(ev)
+    ev = None if ev is None or math.isnan(ev) else ev
+    if ev is not None and not t[0] <= ev <= t[-1]:
+        raise InputError(f"event_time must lie on the time grid [{t[0]:g}, {t[-1]:g}] s (or be None: held), "
+                         f"got {ev:g}")
+    return x, u, ev
+
+
+def _time(value: Any) -> float:
+    a = np.asarray(value)
+    if a.shape != () or not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+        raise InputError(f"event_time must be a number of seconds, NaN or None, got {value!r:.80}")
+    return float(a)
 
 
 def _span(arrays, pad=0.08, floor=1e-3):
@@ -51,9 +88,9 @@ def plot_responses(t: ArrayLike, trajectories: dict, starts: list[str], *, title
 
     Args:
         t: (T,) time grid.
-        trajectories: ``{name: [run per start]}``; a run is a :class:`~ripjax.closed_loop.Trajectory`
-            (its ``event_time`` marks the fall) or an ``(x (T, 4), u (T,))`` pair (the fall is then the
-            first sample with ``|x2| >= pi`` or a non-finite value).
+        trajectories: ``{name: [run per start]}``; a run is a :class:`~ripjax.closed_loop.Trajectory` or a
+            :class:`Run` ``(x (T, 4), u (T,), event_time)`` (see :func:`run_arrays`): its ``event_time``
+            marks the fall, as given (viz derives no fall time).
         starts: the column titles, one per start.
         u_max: the voltage limit to draw (dotted), or ``None``.
 
