@@ -113,3 +113,46 @@ def test_zeroth_order_stops_before_a_generation_past_the_evaluations(make):
 def test_zeroth_order_wall_clock_cap():
     state, why = _toy_zeroth(RandomSampler(4, seed=0), budget_s=1e-12)
     assert why == "budget_s" and state.evals == 5  # one generation: the start's evaluation is not counted
+
+
+def test_score_start_and_best_of():
+    opt = optax.adam(0.05)
+    toy = Toy()
+    theta = jnp.zeros(4)
+    state, _ = run_gradient(toy, opt, SearchState(theta, opt.init(theta), 0, 0.0, None, []), steps=3, score_every=10,
+                            score_start=True, best_of=lambda th, scored: {"n": scored[1]["n"]})
+    assert toy.scored[0] == [0.0] * 4 and len(toy.scored) == 2  # the start, then the last step's iterate
+    assert state.best == {"step": 3, "train_hard": state.best["train_hard"], "n": 2}  # no "theta": best_of's keys
+    plain = Toy()
+    run_gradient(plain, opt, SearchState(theta, opt.init(theta), 0, 0.0, None, []), steps=3, score_every=10)
+    assert len(plain.scored) == 1  # without score_start the start is not scored
+
+
+def test_after_score_may_replace_the_state():
+    opt = optax.adam(0.05)
+    calls = []
+
+    def jump(step):
+        calls.append((step.scored_step, step.state.step, step.state.best["step"]))
+        return step.state._replace(theta=jnp.asarray(TARGET)) if step.scored_step == 1 else None
+
+    toy, plain = Toy(), Toy()
+    state, _ = run_gradient(toy, opt, _start(opt), steps=2, after_score=jump)
+    unchanged, _ = run_gradient(plain, opt, _start(opt), steps=2, after_score=lambda step: None)
+    assert calls == [(1, 1, 1), (2, 2, 2)]  # after every scoring, with the committed state
+    assert toy.scored[0] == plain.scored[0] and toy.scored[1] != plain.scored[1]  # step 2 went on from TARGET
+    assert np.allclose(toy.scored[1], TARGET, atol=0.06)
+    whole, _ = run_gradient(Toy(), opt, _start(opt), steps=2)
+    assert np.array_equal(np.asarray(unchanged.theta), np.asarray(whole.theta)) and unchanged.best == whole.best
+
+
+def test_score_on_stop_scores_the_last_iterate_of_an_early_stop():
+    opt = optax.adam(0.05)
+    toy, seen, saved = Toy(), [], []
+    state, why = run_gradient(toy, opt, _start(opt), steps=5, budget_s=1e-12, score_every=10, score_on_stop=True,
+                              after_score=lambda step: seen.append((step.scored_step, step.value)),
+                              checkpoint=lambda s: saved.append(s.to_checkpoint()), checkpoint_every=10)
+    assert why == "budget_s" and state.step == 2 and len(toy.scored) == 1 and seen == [(2, None)]
+    assert state.best["step"] == 2 and saved[-1]["best"] == state.best  # the checkpoint holds the new best
+    plain, _ = run_gradient(Toy(), opt, _start(opt), steps=5, budget_s=1e-12, score_every=10)
+    assert plain.best["step"] == 0  # without it the stop leaves the start as the best

@@ -7,14 +7,17 @@ import json
 
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 from conftest import WIRING_T, run_here
 
 from ripjax.errors import InputError
+from ripjax.search.driver import SearchState, run_gradient
 from ripjax.search.gradient import IdealProblem, SearchSettings, hard_objective, initial_theta, make_value_and_grad
 from ripjax.search.hybrid import HybridConfig, gradient_phase_cost, gradient_steps_within, run_hybrid
 from ripjax.search.population import (
     PopulationConfig,
+    PopulationProblem,
     member_batches,
     member_starts,
     population_value_and_grad,
@@ -50,6 +53,23 @@ def test_a_population_equals_independent_single_searches(problem, vg):
     best = max(singles, key=lambda r: r["best"]["train_hard"])["best"]
     assert pop["best"]["train_hard"] == best["train_hard"]
     assert [h["step"] for h in pop["history"]] == [0, 2, 3]
+
+
+def test_a_population_of_one_is_the_plain_driver_on_its_problem(problem, vg):
+    """run_members has no loop of its own: one member, no pruning, is run_gradient (Adam) on PopulationProblem
+    with the start scored, bit for bit; its best keeps the member's row and id instead of the (1, 4) array."""
+    cfg = PopulationConfig(members=2, batch=8, spread=0.3, prune=0.0, score_every=2, seed=4)
+    start = member_starts(initial_theta("C2", 0), cfg)[:1]
+    one = run_members(problem, start, cfg, 3, vg=vg)
+    opt = optax.adam(S.lr)
+    theta = jnp.asarray(start, problem.dtype)
+    plain, why = run_gradient(PopulationProblem(problem, cfg, [0], vg), opt, SearchState(theta, opt.init(theta), 0,
+                              0.0, None, []), steps=3, score_every=cfg.score_every, score_start=True)
+    assert why == one["stopped_by"] == "steps" and one["steps"] == plain.step == 3
+    assert np.array_equal(np.asarray(one["thetas"]), np.asarray(plain.theta, np.float64))
+    b = plain.best
+    assert one["best"] == {"step": b["step"], "member": 0, "train_hard": b["train_hard"], "theta": b["theta"][0]}
+    assert [h["step"] for h in one["history"]] == [0, 2, 3]
 
 
 def test_pruning_copies_the_best_members_onto_the_worst(problem, vg):

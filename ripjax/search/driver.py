@@ -63,8 +63,9 @@ class ZerothOrderProblem(Protocol):
 
 
 class SearchState(NamedTuple):
-    """The whole state of a gradient search; ``best`` is ``{"step", "train_hard", "theta"}`` (or ``None``
-    before the first score), ``history`` the list of the caller's records."""
+    """The whole state of a gradient search; ``best`` is ``{"step", "train_hard", "theta"}`` (or what
+    :func:`run_gradient`'s ``best_of`` keeps instead of ``theta``; ``None`` before the first score),
+    ``history`` the list of the caller's records."""
 
     theta: Any
     opt_state: Any
@@ -117,11 +118,27 @@ class Step:
     state: SearchState | None = None
 
 
-def _better(scored: Scored | None, best: dict | None) -> bool:
-    return scored is not None and (best is None or scored[0] > best["train_hard"])
+def _kept(scored: Scored | None, best: dict | None, idx: int, theta, best_of) -> dict | None:
+    """The best after iterate ``idx`` (``theta``) scored ``scored``: it, if its score is higher (ties and NaN keep
+    the earlier); a new best is ``{"step", "train_hard"}`` and ``best_of(theta, scored)`` (default ``{"theta"}``)."""
+    if scored is None or not (best is None or scored[0] > best["train_hard"]):
+        return best
+    extra = {"theta": np.asarray(theta).tolist()} if best_of is None else best_of(theta, scored)
+    return {"step": idx, "train_hard": scored[0], **extra}
 
 
-def _gradient_step(problem, optimizer, state: SearchState, k, fraction, score_before, scoring, hyperparams):
+def _score_held(problem, state: SearchState, best_of, after_score) -> SearchState:
+    """``state`` after scoring the iterate it holds (index ``state.step``) outside a step, as a step's would be."""
+    scored = problem.score(state.theta)
+    state = state._replace(best=_kept(scored, state.best, state.step, state.theta, best_of))
+    if after_score is None:
+        return state
+    held = Step(state.step, state.theta, None, None, scored, state.step, state.wall_s, state.wall_s, state)
+    new = after_score(held)
+    return state if new is None else new
+
+
+def _gradient_step(problem, optimizer, state: SearchState, k, fraction, score_before, scoring, hyperparams, best_of):
     temps = problem.temperatures(k, fraction)
     opt_state = state.opt_state
     if hyperparams is not None:  # optax.inject_hyperparams: the schedule sets them, in a new state
@@ -136,11 +153,27 @@ def _gradient_step(problem, optimizer, state: SearchState, k, fraction, score_be
     wall = state.wall_s + time.perf_counter() - t0
     scored = pre if score_before else (problem.score(theta) if scoring else None)
     idx = k if score_before else k + 1
-    best = state.best
-    if _better(scored, best):
-        kept = state.theta if score_before else theta
-        best = {"step": idx, "train_hard": scored[0], "theta": np.asarray(kept).tolist()}
+    best = _kept(scored, state.best, idx, state.theta if score_before else theta, best_of)
     return Step(k + 1, theta, value, temps, scored, idx, state.wall_s, wall), opt_state, best
+
+
+def _capped_or_stopped(capped: float, budget_s, should_stop) -> str | None:
+    """Either driver's last two budgets: ``"budget_s"`` once the timed seconds ``capped`` reach ``budget_s``,
+    ``"stopped"`` when ``should_stop()`` says so, else ``None``."""
+    if budget_s is not None and capped >= budget_s:
+        return "budget_s"
+    if should_stop is not None and should_stop():
+        return "stopped"
+    return None
+
+
+def _why_stop(k: int, done_here: int, capped: float, steps, stop_after, budget_s, should_stop) -> str | None:
+    """Why :func:`run_gradient` stops before step ``k`` (the budgets in its order), or ``None``."""
+    if steps is not None and k >= steps:
+        return "steps"
+    if stop_after is not None and done_here >= stop_after:
+        return "stop_after"
+    return _capped_or_stopped(capped, budget_s, should_stop)
 
 
 def run_gradient(problem: GradientProblem, optimizer: optax.GradientTransformation, state: SearchState, *,
@@ -149,7 +182,9 @@ def run_gradient(problem: GradientProblem, optimizer: optax.GradientTransformati
                  record: Callable[[Step], dict] | None = None,
                  hyperparams: Callable[[int, float | None], dict] | None = None,
                  checkpoint: Callable[[SearchState], None] | None = None, checkpoint_every: int = 1,
-                 progress: Callable[[Step], None] | None = None) -> tuple[SearchState, str]:
+                 progress: Callable[[Step], None] | None = None, score_start: bool = False,
+                 score_on_stop: bool = False, best_of: Callable[[Any, Scored], dict] | None = None,
+                 after_score: Callable[[Step], SearchState | None] | None = None) -> tuple[SearchState, str]:
     """Gradient ascent with ``optimizer`` (an optax transformation) from ``state``; returns ``(state,
     stopped_by)``, ``stopped_by`` one of ``"steps"``, ``"budget_s"``, ``"stop_after"``, ``"stopped"``.
 
@@ -162,21 +197,23 @@ def run_gradient(problem: GradientProblem, optimizer: optax.GradientTransformati
     hyperparameters of an ``optax.inject_hyperparams`` state before each step.  ``checkpoint(state)`` is
     called every ``checkpoint_every`` steps, at the last step, on an early stop and on Ctrl-C;
     ``progress(step)`` after every step.
+
+    Options for searches that score more than one iterate at a time (the population): ``score_start``
+    scores the state's iterate before the first step (index ``state.step``; meant with ``score_before``
+    off), ``score_on_stop`` scores the last iterate on a stop before ``steps`` unless a scoring of this
+    call did; ``best_of(theta, scored) -> dict`` is what a new best keeps besides ``step`` and
+    ``train_hard`` (default ``{"theta": theta as a list}``); ``after_score(step)`` is called after each
+    scoring with the committed state as ``step.state`` (inside the timed seconds of a step) and may
+    return the state to go on from (``None``: unchanged).  Scorings outside a step (start, stop) pass
+    ``after_score`` a :class:`Step` with ``value`` and ``temperatures`` ``None``.
     """
-    done_here, capped, stopped_by, saved = 0, 0.0, None, None
+    done_here, capped, stopped_by, saved, last_scored = 0, 0.0, None, None, None
+    if score_start:
+        state, last_scored = _score_held(problem, state, best_of, after_score), state.step
     try:
-        while True:
+        while (stopped_by := _why_stop(state.step, done_here, capped, steps, stop_after, budget_s,
+                                       should_stop)) is None:
             k = state.step
-            if steps is not None and k >= steps:
-                stopped_by = "steps"
-            elif stop_after is not None and done_here >= stop_after:
-                stopped_by = "stop_after"
-            elif budget_s is not None and capped >= budget_s:
-                stopped_by = "budget_s"
-            elif should_stop is not None and should_stop():
-                stopped_by = "stopped"
-            if stopped_by is not None:
-                break
             if steps is not None:
                 fraction = min(1.0, k / max(1, steps - 1))
             else:
@@ -184,10 +221,14 @@ def run_gradient(problem: GradientProblem, optimizer: optax.GradientTransformati
             scoring = (k if score_before else k + 1) % score_every == 0 or (steps is not None and k == steps - 1)
             t0 = time.perf_counter()
             step, opt_state, best = _gradient_step(problem, optimizer, state, k, fraction, score_before, scoring,
-                                                   hyperparams)
+                                                   hyperparams, best_of)
             history = state.history if record is None else [*state.history, record(step)]
             # commit the step in one assignment: a Ctrl-C before it leaves the previous step intact
             state = SearchState(step.theta, opt_state, step.step, step.wall_s, best, history)
+            if step.scored is not None:
+                last_scored = step.scored_step
+                new = None if after_score is None else after_score(dataclasses.replace(step, state=state))
+                state = state if new is None else new
             if done_here:  # the first step of a call compiles: not counted against budget_s
                 capped += time.perf_counter() - t0
             done_here += 1
@@ -201,6 +242,8 @@ def run_gradient(problem: GradientProblem, optimizer: optax.GradientTransformati
         if checkpoint is not None:
             checkpoint(state)
         raise
+    if score_on_stop and stopped_by != "steps" and last_scored != state.step:
+        state, saved = _score_held(problem, state, best_of, after_score), None
     if checkpoint is not None and stopped_by != "steps" and saved != state.step:
         checkpoint(state)
     return state, stopped_by
@@ -287,11 +330,7 @@ def run_zeroth_order(problem: ZerothOrderProblem, sampler: Sampler, state: Zerot
     def why_stop(evals):
         if evaluations is not None and evals + sampler.popsize > evaluations:
             return "evaluations"
-        if budget_s is not None and capped >= budget_s:
-            return "budget_s"
-        if should_stop is not None and should_stop():
-            return "stopped"
-        return None
+        return _capped_or_stopped(capped, budget_s, should_stop)
 
     while (stopped_by := why_stop(state.evals)) is None:
         t0 = time.perf_counter()

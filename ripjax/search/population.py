@@ -23,8 +23,17 @@ every search here, nothing is chosen on validation data.  Then the worst ``prune
 is replaced by copies of the best (their ``theta`` and Adam moments; a copy keeps its slot's
 temperatures and minibatch stream, so it does not retrace its parent's path).
 
-Budget: ``steps`` population steps (deterministic); ``budget_s`` an optional wall-clock cap that does not
-count the first step (which compiles).
+The loop is the one gradient driver, :func:`ripjax.search.driver.run_gradient` (optax Adam), on
+:class:`PopulationProblem`, whose iterate is the ``(P, 4)`` array: the driver scores the start too
+(``score_start``), keeps the winning member's id and row as the best (``best_of``) and calls the pruning
+after each scoring (``after_score``, which returns the pruned state).
+
+Budget: ``steps`` population steps (deterministic); ``budget_s`` an optional wall-clock cap, the
+driver's: the seconds of this call's steps (their scorings, pruning and ``record`` included) not
+counting the first step (which compiles); on such a stop the last iterate is scored too
+(``score_on_stop``).  The reported ``wall_s`` is not the driver's timed seconds but, as before, the
+seconds from ``t_start`` (the caller's start: :func:`run_population` counts building the problem and
+choosing the start) to the end, less the time spent in ``record``.
 """
 
 from __future__ import annotations
@@ -41,11 +50,12 @@ import optax
 
 from .._checks import positive_float
 from ..errors import InputError
+from .driver import SearchState, Step, run_gradient
 from .gradient import IdealProblem, SearchSettings, initial_theta, robust_mean_gradient, surrogate_jacobian
 from .space import theta_to_poles
 
-__all__ = ["PopulationConfig", "DEFAULT_POPULATION", "member_batches", "population_value_and_grad", "run_members",
-           "run_population"]
+__all__ = ["PopulationConfig", "DEFAULT_POPULATION", "member_batches", "population_value_and_grad", "PopulationProblem",
+           "prune_members", "run_members", "run_population"]
 
 
 def _whole(name, v, lo):
@@ -125,6 +135,54 @@ def _copy_rows(tree, src, dst):
     return jax.tree_util.tree_map(f, tree)
 
 
+def prune_members(state: SearchState, scores, share: float) -> SearchState:
+    """``state`` with its worst ``share`` of members (by ``scores``, a tie counting the later member as the
+    worse) replaced by copies of the best ones: their rows of ``theta`` and of the optimiser's moments."""
+    P = len(scores)
+    n_rep = int(share * P)
+    if not n_rep:
+        return state
+    order = np.argsort(-np.asarray(scores), kind="stable")
+    src, dst = order[:n_rep], order[P - n_rep:][::-1]  # best -> worst
+    return state._replace(theta=_copy_rows(state.theta, src, dst), opt_state=_copy_rows(state.opt_state, src, dst))
+
+
+class PopulationProblem:
+    """The population as a :class:`~ripjax.search.driver.GradientProblem` on ``(P, 4)`` iterates: member
+    ``i`` (stream ``ids[i]``) at step ``k`` has the schedule's temperatures at the share ``fraction`` of the
+    run times its scale, and its minibatch (:func:`member_batches`); ``temperatures`` returns both, one
+    PyTree ``(temps (P, 3), idx (P, B))``.  ``score`` is the best member's hard training fraction, with
+    ``{"scores" (P,), "member" (its id), "theta" (its row)}``."""
+
+    def __init__(self, problem: IdealProblem, config: PopulationConfig, ids, vg=None):
+        self.problem, self.config, self.ids = problem, config, np.asarray(ids)
+        scales = config.temperature_scales
+        self.scales = np.asarray([scales[int(i) % len(scales)] for i in self.ids])
+        self.vg = population_value_and_grad(problem.settings) if vg is None else vg
+
+    def temperatures(self, k: int, fraction: float | None):
+        s, cfg = self.problem.settings, self.config
+        base = np.asarray(s.schedule(int(round((fraction or 0.0) * (s.steps - 1)))), float)
+        temps = jnp.asarray(base[None, :] * self.scales[:, None], self.problem.dtype)
+        idx = jnp.asarray(member_batches(int(self.problem.X.shape[0]), cfg.batch, cfg.seed, self.ids, k))
+        return temps, idx
+
+    def value_and_grad(self, thetas, temperatures):
+        temps, idx = temperatures
+        return self.vg(thetas, temps, idx, self.problem.X)
+
+    def score(self, thetas):
+        th = np.asarray(thetas, np.float64)
+        scores = np.array([self.problem.train_score(t) for t in th])
+        i = int(np.argmax(scores))  # the first of the best
+        return float(scores[i]), {"scores": scores, "member": int(self.ids[i]), "theta": th[i].tolist()}
+
+
+def _member_best(theta, scored) -> dict:
+    """What the population's best keeps: the winning member's id and row (not the whole population)."""
+    return {"member": scored[1]["member"], "theta": scored[1]["theta"]}
+
+
 def run_members(problem: IdealProblem, starts, config: PopulationConfig, steps: int, *, ids=None, vg=None,
                 budget_s: float | None = None, record: Callable[[dict], None] | None = None,
                 t_start: float | None = None) -> dict:
@@ -134,68 +192,32 @@ def run_members(problem: IdealProblem, starts, config: PopulationConfig, steps: 
 
     ``record(entry)`` is called after each scoring with ``{"step", "wall_s", "scores", "best_train_hard",
     "best_theta"}``; its own time is not counted (the caller may measure validation data in it).
-    ``t_start``: the ``perf_counter`` the wall-clock counts from (default: now)."""
-    s = problem.settings
+    ``t_start``: the ``perf_counter`` the wall-clock counts from (default: now).  The loop is
+    :func:`ripjax.search.driver.run_gradient` (optax Adam) on :class:`PopulationProblem`: the start and,
+    on a ``budget_s`` stop, the last iterate scored too; after each scoring :func:`prune_members`."""
     t_start = time.perf_counter() if t_start is None else t_start
     thetas = jnp.asarray(np.atleast_2d(np.asarray(starts, float)), problem.dtype)
-    P = thetas.shape[0]
-    ids = np.arange(P) if ids is None else np.asarray(ids)
-    scales = np.asarray([config.temperature_scales[int(i) % len(config.temperature_scales)] for i in ids])
-    vg = population_value_and_grad(s) if vg is None else vg
-    opt = optax.adam(s.lr)
-    opt_state = opt.init(thetas)
-    n_train = int(problem.X.shape[0])
-    excluded = 0.0  # seconds spent in record (not the search's)
-    best, history, scores, stopped_by, capped = None, [], None, "steps", 0.0
+    pop = PopulationProblem(problem, config, np.arange(thetas.shape[0]) if ids is None else ids, vg)
+    opt = optax.adam(problem.settings.lr)
+    excluded = [0.0]  # seconds spent in record (not the search's)
 
-    def score_all(k):
-        nonlocal best, thetas, opt_state, scores, excluded
-        th = np.asarray(thetas, np.float64)
-        scores = np.array([problem.train_score(t) for t in th])
-        i = int(np.argmax(scores))  # the first of the best
-        if best is None or scores[i] > best["train_hard"]:
-            best = {"step": k, "member": int(ids[i]), "train_hard": float(scores[i]), "theta": th[i].tolist()}
-        n_rep = int(config.prune * P)
-        if n_rep:
-            order = np.argsort(-scores, kind="stable")
-            src, dst = order[:n_rep], order[P - n_rep:][::-1]  # best -> worst
-            thetas = _copy_rows(thetas, src, dst)
-            opt_state = _copy_rows(opt_state, src, dst)
-        wall = time.perf_counter() - t_start - excluded
-        entry = {"step": k, "wall_s": wall, "scores": scores.tolist(), "best_train_hard": best["train_hard"],
-                 "best_theta": best["theta"]}
+    def after_score(step: Step) -> SearchState:
+        state = prune_members(step.state, step.scored[1]["scores"], config.prune)
+        entry = {"step": step.scored_step, "wall_s": time.perf_counter() - t_start - excluded[0],
+                 "scores": step.scored[1]["scores"].tolist(), "best_train_hard": state.best["train_hard"],
+                 "best_theta": state.best["theta"]}
         t0 = time.perf_counter()
         if record is not None:
             record(entry)
-        history.append(entry)
-        excluded += time.perf_counter() - t0
+        excluded[0] += time.perf_counter() - t0
+        return state._replace(history=[*state.history, entry])
 
-    score_all(0)
-    for k in range(steps):
-        if budget_s is not None and capped >= budget_s:
-            stopped_by = "budget_s"
-            break
-        t0 = time.perf_counter()
-        f = min(1.0, k / max(1, steps - 1))
-        base = np.asarray(s.schedule(int(round(f * (s.steps - 1)))), float)
-        temps = jnp.asarray(base[None, :] * scales[:, None], problem.dtype)
-        idx = jnp.asarray(member_batches(n_train, config.batch, config.seed, ids, k))
-        grads, _ = vg(thetas, temps, idx, problem.X)
-        grads = jnp.where(jnp.isfinite(grads), grads, 0.0)
-        updates, opt_state = opt.update(-grads, opt_state, thetas)  # ascent
-        thetas = optax.apply_updates(thetas, updates)
-        jax.block_until_ready(thetas)
-        if (k + 1) % config.score_every == 0 or k == steps - 1:
-            score_all(k + 1)
-        if k:  # the first step compiles: not counted against budget_s
-            capped += time.perf_counter() - t0
-    else:
-        k = steps
-    done = k if stopped_by == "budget_s" else steps
-    if stopped_by == "budget_s" and history[-1]["step"] != done:
-        score_all(done)
-    return {"best": best, "thetas": np.asarray(thetas, np.float64).tolist(), "steps": done, "stopped_by": stopped_by,
-            "wall_s": time.perf_counter() - t_start - excluded, "scores": scores.tolist(), "history": history}
+    state, stopped_by = run_gradient(pop, opt, SearchState(thetas, opt.init(thetas), 0, 0.0, None, []), steps=steps,
+                                     budget_s=budget_s, score_every=config.score_every, score_start=True,
+                                     score_on_stop=True, best_of=_member_best, after_score=after_score)
+    return {"best": state.best, "thetas": np.asarray(state.theta, np.float64).tolist(), "steps": state.step,
+            "stopped_by": stopped_by, "wall_s": time.perf_counter() - t_start - excluded[0],
+            "scores": state.history[-1]["scores"], "history": state.history}
 
 
 def member_starts(theta0, config: PopulationConfig) -> np.ndarray:
