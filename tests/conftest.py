@@ -39,6 +39,10 @@ WIRING_T = 0.5
 """The one horizon (s) of the wiring tests (tests of what a command writes, not of the physics): every
 horizon compiles its own scan, so the suite uses as few as it can."""
 
+T_FALL = 2.0
+"""The one horizon (s) of tests that must see a fall, a catch or the settling (the starts the tests use
+fall or settle within 2 s); 5 s only where the paper's own numbers are the subject."""
+
 
 @pytest.fixture(scope="session")
 def lin():
