@@ -55,21 +55,22 @@ def test_a_population_equals_independent_single_searches(problem, vg):
     assert [h["step"] for h in pop["history"]] == [0, 2, 3]
 
 
-def test_a_population_of_one_is_the_plain_driver_on_its_problem(problem, vg):
-    """run_members has no loop of its own: one member, no pruning, is run_gradient (Adam) on PopulationProblem
-    with the start scored, bit for bit; its best keeps the member's row and id instead of the (1, 4) array."""
-    cfg = PopulationConfig(members=2, batch=8, spread=0.3, prune=0.0, score_every=2, seed=4)
-    start = member_starts(initial_theta("C2", 0), cfg)[:1]
-    one = run_members(problem, start, cfg, 3, vg=vg)
+def test_unpruned_members_are_the_plain_driver_on_their_problem(problem, vg):
+    """run_members has no loop of its own: without pruning it is run_gradient (Adam) on PopulationProblem with the
+    start scored, bit for bit; its best keeps the winning member's row and id instead of the whole (P, 4) array.
+    (Two members, 8 states each: the pruning test's compiled shapes.)"""
+    cfg = PopulationConfig(members=2, batch=8, spread=0.8, prune=0.0, score_every=2, seed=1)
+    starts = member_starts(initial_theta("C2", 0), cfg)
+    pop = run_members(problem, starts, cfg, 3, vg=vg)
     opt = optax.adam(S.lr)
-    theta = jnp.asarray(start, problem.dtype)
-    plain, why = run_gradient(PopulationProblem(problem, cfg, [0], vg), opt, SearchState(theta, opt.init(theta), 0,
+    theta = jnp.asarray(starts, problem.dtype)
+    plain, why = run_gradient(PopulationProblem(problem, cfg, [0, 1], vg), opt, SearchState(theta, opt.init(theta), 0,
                               0.0, None, []), steps=3, score_every=cfg.score_every, score_start=True)
-    assert why == one["stopped_by"] == "steps" and one["steps"] == plain.step == 3
-    assert np.array_equal(np.asarray(one["thetas"]), np.asarray(plain.theta, np.float64))
-    b = plain.best
-    assert one["best"] == {"step": b["step"], "member": 0, "train_hard": b["train_hard"], "theta": b["theta"][0]}
-    assert [h["step"] for h in one["history"]] == [0, 2, 3]
+    assert why == pop["stopped_by"] == "steps" and pop["steps"] == plain.step == 3
+    assert np.array_equal(np.asarray(pop["thetas"]), np.asarray(plain.theta, np.float64))
+    b, m = plain.best, pop["best"]["member"]
+    assert pop["best"] == {"step": b["step"], "member": m, "train_hard": b["train_hard"], "theta": b["theta"][m]}
+    assert [h["step"] for h in pop["history"]] == [0, 2, 3]
 
 
 def test_pruning_copies_the_best_members_onto_the_worst(problem, vg):
