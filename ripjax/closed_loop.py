@@ -56,6 +56,8 @@ __all__ = [
     "smooth_clip",
     "step",
     "rollout",
+    "repeat",
+    "traced_steps",
     "scan_step",
     "Reduction",
     "Trajectory",
@@ -248,16 +250,38 @@ def scan_step(loop: ClosedLoop | HeldInput, reduction: Reduction, consts: Any, f
     return one
 
 
-def rollout(loop: ClosedLoop, x0: jax.Array, n_steps: int, reduction: Reduction, *,
+def traced_steps(n: int) -> jax.Array:
+    """A step count as a traced value for :func:`rollout` (an ``int32`` scalar): kernels that take it so
+    compile one program for every horizon (forward mode only, see :func:`rollout`)."""
+    return jnp.asarray(n, jnp.int32)
+
+
+def repeat(body: Callable, init: Any, n: int | jax.Array) -> Any:
+    """``body`` applied ``n`` times to ``init``: a ``lax.scan`` of static length when ``n`` is an int
+    (differentiable in both modes), a ``lax.while_loop`` when ``n`` is traced (one compiled program for
+    every ``n``; forward mode only: JAX cannot reverse-differentiate a loop of unknown length)."""
+    if isinstance(n, int):
+        return jax.lax.scan(lambda c, _: (body(c), None), init, None, length=n)[0]
+    return jax.lax.fori_loop(0, n, lambda _, c: body(c), init)
+
+
+def rollout(loop: ClosedLoop, x0: jax.Array, n_steps: int | jax.Array, reduction: Reduction, *,
             freeze_angle: float = FREEZE_ANGLE, stride: int = 1, store: bool = False) -> Any:
     """Run one closed loop from ``x0`` (4,) for ``n_steps`` RK4 steps and reduce it.
 
     The scan is nested: ``n_steps / stride`` chunks of ``stride`` steps (``stride`` must divide
     ``n_steps``), with ``reduction.end_chunk`` after each chunk.  Unbatched and pure: ``vmap`` it.
+    ``n_steps`` is an int (a static scan, differentiable in both modes) or, without ``store``, a traced
+    step count (:func:`traced_steps`: the same steps in a while loop, one program for every horizon,
+    forward mode only).
 
     Returns ``reduction.finish(carry, x_final)``, and with ``store=True`` also the states after every
     step, shape (n_steps, 4).
     """
+    if not isinstance(n_steps, int):
+        if store:
+            raise ValueError("a stored rollout needs a static n_steps (an int)")
+        return _rollout_traced(loop, x0, n_steps, reduction, freeze_angle, stride)
     if n_steps % stride:
         raise ValueError(f"stride {stride} must divide n_steps {n_steps}")
     consts = model_constants(loop.params)  # once, outside the time loop
@@ -280,6 +304,24 @@ def rollout(loop: ClosedLoop, x0: jax.Array, n_steps: int, reduction: Reduction,
     xf, _, _, red = carry
     out = reduction.finish(red, jnp.stack(xf))
     return (out, xs) if store else out
+
+
+def _rollout_traced(loop, x0, n_steps, reduction, freeze_angle, stride):
+    """:func:`rollout` without ``store`` for a traced ``n_steps``: the same steps and reductions, the
+    chunks in a while loop (``n_steps // stride`` of them; the caller makes ``stride`` divide it)."""
+    consts = model_constants(loop.params)
+    frozen = jnp.abs(x0[1]) >= freeze_angle
+    one = scan_step(loop, reduction, consts, freeze_angle, False)
+    init = ((x0[0], x0[1], x0[2], x0[3]), frozen, jnp.asarray(0, jnp.int32), reduction.init(x0))
+
+    def chunk(carry):
+        # the steps of a chunk in a static scan, even for stride 1: so XLA compiles the step exactly as
+        # in the static path (a bare step in the while loop's body differs from it in the last bits)
+        x, frozen, k, red = repeat(lambda c: one(c, None)[0], carry, stride)
+        return x, frozen, k, (reduction.end_chunk(red) if stride > 1 else red)  # as the static path
+
+    xf, _, _, red = repeat(chunk, init, n_steps // stride)
+    return reduction.finish(red, jnp.stack(xf))
 
 
 class Outcome(NamedTuple):

@@ -38,6 +38,7 @@ from .closed_loop import (
     OutcomeReduction,
     make_loop,
     rollout,
+    traced_steps,
 )
 from .errors import InputError
 from .params import PAPER_PARAMS, Params
@@ -131,8 +132,10 @@ def mp_batch(loop: ClosedLoop, x0: jax.Array, n_steps: int) -> tuple[jax.Array, 
     return jax.vmap(lambda x: rollout(loop, x, n_steps, MPReduction()))(x0)
 
 
-@jax.jit(static_argnames=("n_steps",))
+@jax.jit
 def _outcome_batch(loop, x0, n_steps):
+    # n_steps traced (closed_loop.traced_steps): one compiled program for every horizon (the verdicts
+    # are not differentiated, so the while loop's forward-only autodiff costs nothing)
     return jax.vmap(lambda x: rollout(loop, x, n_steps, OutcomeReduction(loop)))(x0)
 
 
@@ -285,7 +288,8 @@ def verdicts(K: ArrayLike, x0: ArrayLike, *, params: Params = PAPER_PARAMS, t_fi
     if arm_limit is not None:
         arm_limit = _checks.positive_float("arm_limit", arm_limit)
     loop, x0, n = _prepare(K, x0, params, t_final, dt, u_max, x_ref)
-    out = _map(lambda xs: _outcome_batch(loop, xs, n_steps=n), x0.reshape(-1, 4))
+    steps = traced_steps(n)
+    out = _map(lambda xs: _outcome_batch(loop, xs, steps), x0.reshape(-1, 4))
     lead = x0.shape[:-1]
     return assemble_verdicts([np.asarray(a) for a in out], x_ref=loop.x_ref, settle=settle, arm_limit=arm_limit,
                              dt=dt, n_steps=n, shape=lambda a: a.reshape(lead + a.shape[1:]))

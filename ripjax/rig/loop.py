@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import _checks
 from .. import sharding as _sharding
-from ..closed_loop import FREEZE_ANGLE, HeldInput, OutcomeReduction, make_loop, scan_step
+from ..closed_loop import FREEZE_ANGLE, HeldInput, OutcomeReduction, make_loop, repeat, scan_step, traced_steps
 from ..errors import InputError
 from ..metrics import DEFAULT_SETTLE, SettleTolerance, Verdicts, assemble_verdicts
 from ..model import model_constants
@@ -34,7 +34,8 @@ def quantise(x: ArrayLike, q: ArrayLike) -> jax.Array:
     return x + jax.lax.stop_gradient(q * jnp.round(x / q) - x)
 
 
-def rig_rollout(loop: ClosedLoop, rig: tuple[jax.Array, jax.Array, jax.Array], x0: jax.Array, n_samples: int,
+def rig_rollout(loop: ClosedLoop, rig: tuple[jax.Array, jax.Array, jax.Array], x0: jax.Array,
+                n_samples: int | jax.Array,
                 n_sub: int, delay: bool, store: bool = False, freeze_angle: float = FREEZE_ANGLE,
                 reduction: Reduction | None = None, trace: bool = False) -> Any:
     """One run of the sampled loop from ``x0`` (4,) for ``n_samples`` samples of ``n_sub`` RK4 steps.
@@ -55,6 +56,8 @@ def rig_rollout(loop: ClosedLoop, rig: tuple[jax.Array, jax.Array, jax.Array], x
     ``store``): also the controller's variables at every sample ``k``, a tuple of (n_samples,) arrays
     ``(theta_1, theta_2, v_1, v_2, u_k, u_applied)`` (the encoder readings, the rate estimates, the law's
     output and the input held over ``[t_k, t_{k+1})``: ``u_k``, or ``u_{k-1}`` with the delay).
+    ``n_samples``: an int, or without ``store`` a traced count (one program for every horizon, forward
+    mode only; see :func:`~ripjax.closed_loop.rollout`).
     """
     Ts, q, a = rig
     consts = model_constants(loop.params)
@@ -92,7 +95,12 @@ def rig_rollout(loop: ClosedLoop, rig: tuple[jax.Array, jax.Array, jax.Array], x
             xs = (xs, (th1, th2, v1, v2, u_k, held.u))
         return (x, frozen, k, red_k.end_chunk(red), (th1, th2, v1, v2, u_k)), xs
 
-    carry, xs = jax.lax.scan(sample, init, None, length=n_samples)
+    if isinstance(n_samples, int):
+        carry, xs = jax.lax.scan(sample, init, None, length=n_samples)
+    elif store:
+        raise ValueError("a stored rig rollout needs a static n_samples (an int)")
+    else:  # traced: one program for every horizon; each sample in a static scan of one, as in rollout
+        carry = repeat(lambda c: repeat(lambda d: sample(d, None)[0], c, 1), init, n_samples)
     xf, _, _, red, _ = carry
     out = reduction0.finish(red, jnp.stack(xf))
     if store and trace:
@@ -107,10 +115,11 @@ def is_batched(params: Params) -> bool:
     return np.ndim(params.m) == 1
 
 
-@jax.jit(static_argnames=("n_samples", "n_sub", "delay", "batched"))
+@jax.jit(static_argnames=("n_sub", "delay", "batched"))
 def _rig_batch(loop, rig, x0, plants, n_samples, n_sub, delay, batched):
     """Outcomes of the rows of ``x0`` (n, 4): per plant of ``plants`` (leaves (M,)) when ``batched``,
-    giving leading axes (n, M); under ``loop.params`` otherwise, (n,)."""
+    giving leading axes (n, M); under ``loop.params`` otherwise, (n,).  ``n_samples`` is traced
+    (:func:`~ripjax.closed_loop.traced_steps`): one compiled program for every horizon."""
     def one_state(x):
         if not batched:
             return rig_rollout(loop, rig, x, n_samples, n_sub, delay)
@@ -161,7 +170,7 @@ def rig_verdicts(K: ArrayLike, x0: ArrayLike, *, rig: RigProfile = DEFAULT_RIG, 
         arm_limit = _checks.positive_float("arm_limit", arm_limit)
     loop, plants, x0, n, n_sub, batched = _prepare(K, x0, rig, params, t_final, dt, x_ref)
     rc = rig_constants(rig, loop.K.dtype)
-    kernel = lambda xs: _rig_batch(loop, rc, xs, plants, n_samples=n // n_sub, n_sub=n_sub,  # noqa: E731
+    kernel = lambda xs: _rig_batch(loop, rc, xs, plants, traced_steps(n // n_sub), n_sub=n_sub,  # noqa: E731
                                    delay=rig.delay, batched=batched)
     flat = x0.reshape(-1, 4)
     out = kernel(flat) if _checks.is_traced(flat) else _sharding.map_sharded(kernel, flat)
