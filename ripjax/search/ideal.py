@@ -29,7 +29,7 @@ from .space import DEFAULT_BOX, DesignBox, theta_to_coefficients
 from .surrogate import surrogate_batch
 
 __all__ = ["IdealProblem", "gain_from_theta", "robust_mean_gradient", "surrogate_jacobian", "make_value_and_grad",
-           "hard_scores", "hard_objective"]
+           "hard_scores", "hard_objective", "kernel_settings", "KERNEL_FIELDS"]
 
 
 def gain_from_theta(theta, params: Params = PAPER_PARAMS, box: DesignBox = DEFAULT_BOX, lin=None):
@@ -81,8 +81,20 @@ def make_value_and_grad(settings: SearchSettings, X):
     the surrogate's fall angle, a by-product of the same rollouts).  With
     ``settings.grad_clip_quantile`` the per-start gradients are clipped first
     (:func:`robust_mean_gradient`); with ``None`` it is the exact gradient of the surrogate."""
-    f = _jitted_value_and_grad(settings, jnp.result_type(float))
-    return lambda theta, tau, width, softness: f(theta, tau, width, softness, X)
+    f = _jitted_value_and_grad(kernel_settings(settings), jnp.result_type(float))
+    return functools.partial(f, X=X)  # .func: the compiled derivative, shared by settings with one kernel
+
+
+KERNEL_FIELDS = ("objective", "u_max", "t_final", "dt", "box", "surrogate", "params", "settle", "arm_limit",
+                 "grad_clip_quantile")
+"""The fields of :class:`~ripjax.search.settings.SearchSettings` the surrogate's derivative reads."""
+
+
+def kernel_settings(settings: SearchSettings) -> SearchSettings:
+    """``settings`` with every field the derivative does not read (the start, the schedule, the step
+    count, the seeds, the state counts) at its default: the key of the compiled derivative, so searches
+    that differ only in those (the suite's, a resume, the designer's next run) share one trace and program."""
+    return SearchSettings(**{name: getattr(settings, name) for name in KERNEL_FIELDS})
 
 
 @functools.lru_cache(maxsize=16)

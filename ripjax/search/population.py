@@ -38,6 +38,7 @@ choosing the start) to the end, less the time spent in ``record``.
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from collections.abc import Callable
@@ -52,6 +53,7 @@ from .._checks import positive_float
 from ..errors import InputError
 from .driver import SearchState, Step, run_gradient
 from .gradient import IdealProblem, SearchSettings, initial_theta, robust_mean_gradient, surrogate_jacobian
+from .ideal import kernel_settings
 from .space import theta_to_poles
 
 __all__ = ["PopulationConfig", "DEFAULT_POPULATION", "member_batches", "population_value_and_grad", "PopulationProblem",
@@ -115,7 +117,13 @@ def member_batches(n_train: int, batch: int, seed: int, ids, step: int) -> np.nd
 def population_value_and_grad(settings: SearchSettings):
     """``f(thetas (P, 4), temps (P, 3), idx (P, B), X (N, 4)) -> (grads (P, 4), surrogates (P,))``, jitted:
     :func:`ripjax.search.gradient.make_value_and_grad`'s clipped forward-mode gradient, vmapped over the
-    members, member ``i`` on the states ``X[idx[i]]`` with its ``(tau, width, softness)``."""
+    members, member ``i`` on the states ``X[idx[i]]`` with its ``(tau, width, softness)``; one per
+    :func:`~ripjax.search.ideal.kernel_settings` and precision (later populations reuse its trace)."""
+    return _population_kernel(kernel_settings(settings), jnp.result_type(float))
+
+
+@functools.lru_cache(maxsize=16)
+def _population_kernel(settings: SearchSettings, dtype):
     jac = surrogate_jacobian(settings)
     q = settings.grad_clip_quantile
 

@@ -1,0 +1,98 @@
+"""Compiled programs shared across horizons and searches (issue 18): the same numbers, fewer compiles.
+
+* The verdict kernels take the horizon as a traced step count (``ripjax.closed_loop.traced_steps``): a
+  while loop whose outcomes equal the static scan's bit for bit, and a second horizon compiles nothing.
+* The search's derivative is keyed by the settings it reads (``ripjax.search.ideal.kernel_settings``):
+  a second search that differs in its start, steps or seeds reuses the first one's jitted derivative.
+
+Compiles are counted with JAX's public monitoring events, the ones its own compilation cache reports.
+"""
+
+import contextlib
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import ripjax
+from ripjax.closed_loop import FELL, HELD, OutcomeReduction, make_loop, rollout, traced_steps
+from ripjax.rig import DEFAULT_RIG, rig_verdicts
+from ripjax.search.ideal import KERNEL_FIELDS, kernel_settings, make_value_and_grad
+from ripjax.search.settings import SearchSettings
+
+_EVENTS = ("/jax/core/compile/backend_compile_duration", "/jax/compilation_cache/cache_retrieval_time_sec",
+           "/jax/core/compile/jaxpr_trace_duration")
+
+
+@contextlib.contextmanager
+def counted():
+    """``{event: count}`` of the compiles, cache loads and traces while the block runs."""
+    seen = dict.fromkeys(_EVENTS, 0)
+
+    def listen(event, duration, **kwargs):
+        if event in seen:
+            seen[event] += 1
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        yield seen
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+
+
+STARTS = np.random.default_rng(5).uniform(-1.2, 1.2, (16, 4)) * np.array([1.0, 1.0, 4.0, 4.0])
+
+
+def test_a_traced_horizon_gives_the_static_scans_outcomes_bit_for_bit(gains):
+    stride = 1  # the delicate case: a bare step in the while body compiled differently (closed_loop._rollout_traced)
+    loop = make_loop(gains["C2"], u_max=2.0)  # a tight limit: falls, catches and clipped inputs
+    X = jnp.asarray(STARTS)
+    static = jax.jit(jax.vmap(lambda x: rollout(loop, x, 500, OutcomeReduction(loop), stride=stride)))(X)
+    traced = jax.jit(jax.vmap(lambda x, n: rollout(loop, x, n, OutcomeReduction(loop), stride=stride),
+                              in_axes=(0, None)))(X, traced_steps(500))
+    assert set(np.asarray(static.verdict).tolist()) == {HELD, FELL}  # both kinds of run
+    for name, a, b in zip(static._fields, static, traced, strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True), name
+
+
+def test_a_stored_rollout_refuses_a_traced_horizon(gains):
+    loop = make_loop(gains["C2"])
+    with pytest.raises(ValueError, match="static n_steps"):
+        rollout(loop, jnp.zeros(4), traced_steps(5), OutcomeReduction(loop), store=True)
+
+
+def test_verdicts_at_a_new_horizon_compile_nothing(gains):
+    K = gains["C1"]
+    first = ripjax.verdicts(K, STARTS, t_final=0.3, u_max=7.0)
+    with counted() as seen:
+        second = ripjax.verdicts(K, STARTS, t_final=0.7, u_max=7.0)
+    assert seen["/jax/core/compile/backend_compile_duration"] == 0
+    assert seen["/jax/compilation_cache/cache_retrieval_time_sec"] == 0
+    # and the longer horizon really ran longer: some runs that held at 0.3 s fell by 0.7 s
+    assert (second.mp >= first.mp).all() and (second.mp > first.mp).any()
+
+
+def test_rig_verdicts_at_a_new_horizon_compile_nothing(gains):
+    K = gains["C2"]
+    rig_verdicts(K, STARTS, rig=DEFAULT_RIG, t_final=0.3)
+    with counted() as seen:
+        v = rig_verdicts(K, STARTS, rig=DEFAULT_RIG, t_final=0.6)
+    assert seen["/jax/core/compile/backend_compile_duration"] == 0
+    assert seen["/jax/compilation_cache/cache_retrieval_time_sec"] == 0
+    assert v.mp.shape == (16,)
+
+
+def test_searches_that_differ_in_start_steps_and_seeds_share_one_derivative():
+    a = SearchSettings(objective="held", init="C1", steps=3, seed=1, n_train=8, t_final=0.1, lr=0.02)
+    b = SearchSettings(objective="held", init="C2", steps=9, seed=4, n_train=16, t_final=0.1, train_seed=3,
+                       tau_start=0.5, width_end=0.1, n_validation=64)
+    X = jnp.zeros((8, 4))
+    assert kernel_settings(a) == kernel_settings(b)
+    assert make_value_and_grad(a, X).func is make_value_and_grad(b, X).func  # one jitted derivative
+    for name, value in (("objective", "caught"), ("u_max", 9.0), ("t_final", 0.2), ("arm_limit", 1.5),
+                        ("grad_clip_quantile", None)):  # a field the derivative reads gets its own
+        other = dataclasses.replace(a, **{name: value})
+        assert name in KERNEL_FIELDS and kernel_settings(other) != kernel_settings(a)
+        assert make_value_and_grad(other, X).func is not make_value_and_grad(a, X).func
