@@ -13,7 +13,7 @@ from .._lazy import face as _face
 _NAMES = {
     **dict.fromkeys(["new_figure", "save"], "style"),
     **dict.fromkeys(["plot_mp_sweep", "plot_mp_lines"], "mp_plots"),
-    **dict.fromkeys(["plot_responses"], "responses"),
+    **dict.fromkeys(["plot_responses", "Run"], "responses"),
     **dict.fromkeys(["plot_region_map", "plot_region_maps", "outcome_categories", "OUTCOME_LABELS"], "regions"),
     **dict.fromkeys(["write_figures"], "paper_figures"),
     **dict.fromkeys(["render_animation"], "animate"),
