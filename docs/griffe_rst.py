@@ -1,7 +1,7 @@
 """Griffe extension for the documentation site: ripjax's docstrings in Markdown.
 
 ripjax's docstrings are Google-style (``Args:``, ``Returns:``) but written with reStructuredText
-inline markup: Sphinx roles (:func:`simulate`, :class:`~ripjax.closed_loop.Trajectory`), ``literals``,
+inline markup: Sphinx roles (:func:`simulate`, :class:`~ripjax.trajectory.Trajectory`), ``literals``,
 ``text::`` before a literal block, and one simple table (``ripjax/params.py``).  mkdocstrings renders
 docstrings as Markdown, so before they are parsed this extension rewrites, in every docstring of the
 package:

@@ -195,7 +195,7 @@ def response_figure(runs, u_max, path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from ripjax.closed_loop import simulate
+    from ripjax.trajectory import simulate
 
     starts = [0.4, 0.8, 1.1]
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 7.0), dpi=120, sharex=True)

@@ -21,8 +21,6 @@ from .errors import InputError as InputError
 from .errors import PlacementError as PlacementError
 
 if _TYPE_CHECKING:  # for type checkers and IDEs; at run time these are imported on first use (below)
-    from .closed_loop import Trajectory as Trajectory
-    from .closed_loop import simulate as simulate
     from .interop import closed_loop_statespace as closed_loop_statespace
     from .interop import lqr as lqr
     from .interop import to_statespace as to_statespace
@@ -46,11 +44,13 @@ if _TYPE_CHECKING:  # for type checkers and IDEs; at run time these are imported
     from .poles import format_poles as format_poles
     from .poles import parse_poles as parse_poles
     from .sharding import use_all_cpu_cores as use_all_cpu_cores
+    from .trajectory import Trajectory as Trajectory
+    from .trajectory import simulate as simulate
 
 
 _CORE = {
-    "Trajectory": "ripjax.closed_loop",
-    "simulate": "ripjax.closed_loop",
+    "Trajectory": "ripjax.trajectory",
+    "simulate": "ripjax.trajectory",
     "closed_loop_statespace": "ripjax.interop",
     "lqr": "ripjax.interop",
     "to_statespace": "ripjax.interop",
@@ -91,6 +91,7 @@ _LAZY = {
     "design": "ripjax.design",
     "metrics": "ripjax.metrics",
     "closed_loop": "ripjax.closed_loop",
+    "trajectory": "ripjax.trajectory",
     "sharding": "ripjax.sharding",
 }
 

@@ -1,6 +1,6 @@
 """The one closed loop: ``u = -K (x - x_ref)`` (optionally saturated) on the model of eqs. (4)-(8), RK4.
 
-Everything that runs the nonlinear loop goes through this module: trajectories (:func:`simulate`),
+Everything that runs the nonlinear loop goes through this module: trajectories (:mod:`ripjax.trajectory`),
 the paper's cost MP (:mod:`ripjax.metrics`) and the smooth surrogate of the search
 (:mod:`ripjax.search.surrogate`).  They differ only in what they *reduce* along the way, so there is
 
@@ -60,8 +60,6 @@ __all__ = [
     "traced_steps",
     "scan_step",
     "Reduction",
-    "Trajectory",
-    "simulate",
 ]
 
 BLOWUP = 1e6
@@ -401,93 +399,3 @@ class MPReduction:
 
     def finish(self, mp: jax.Array, x_final: jax.Array) -> tuple[jax.Array, jax.Array]:
         return mp, x_final
-
-
-class Trajectory(NamedTuple):
-    """A simulated closed loop.
-
-    ``t`` (T,), ``x`` (..., T, 4), ``u`` (..., T) with T = steps + 1, and per run: ``verdict``
-    (:data:`HELD`, :data:`FELL` or :data:`BLEW_UP`; see :data:`VERDICTS`), ``event_time`` (s: when it
-    fell, i.e. ``|x2|`` first reached pi, or blew up; NaN if held) and ``mp`` (eq. 27).  A run is frozen
-    (its state held constant) once ``|x2|`` reaches 2 pi or a step would blow up, exactly as in
-    :func:`ripjax.max_pendulum_angle`, so ``mp`` equals what the sweep reports for the same start.
-    """
-
-    t: jax.Array
-    x: jax.Array
-    u: jax.Array
-    verdict: jax.Array
-    event_time: jax.Array
-    mp: jax.Array
-    settling_time: jax.Array | None = None
-    """2 % settling time (s) of every run, from the same reduction as ``ripjax.metrics.Verdicts.settling_time``
-    (one step after the last one outside :data:`SETTLE_BAND` times the larger initial angle); NaN: not held,
-    or still outside the band at ``t_f``.  It is ``t[last + 1]``, so it equals
-    :func:`ripjax.metrics.settling_time` of the stored ``t, x``."""
-
-    @property
-    def fell(self) -> jax.Array:
-        """True where the run did not hold the pendulum (fell or blew up)."""
-        return self.verdict != HELD
-
-
-def _trajectory_single(loop: ClosedLoop, x0, n_steps):
-    # the trajectory is integrated on after a fall (only a blow-up freezes it), so plots show the fall
-    out, xs = rollout(loop, x0, n_steps, OutcomeReduction(loop), freeze_angle=jnp.inf, store=True)
-    xs = jnp.concatenate([x0[None], xs], axis=0)
-    us = jax.vmap(lambda x: loop.control((x[0], x[1], x[2], x[3])))(xs)
-    # the settling time (last_out + 1) dt in the working precision, the product t itself is made of:
-    # t[last_out + 1]; NaN when not held or still outside the band at t_f
-    settled = (out.verdict == HELD) & (out.last_out < n_steps)
-    settle = jnp.where(settled, (out.last_out + 1).astype(loop.dt.dtype) * loop.dt, jnp.nan)
-    return xs, us, out.verdict, out.event_step, out.mp, settle
-
-
-@jax.jit(static_argnames=("n_steps",))
-def _trajectory_batch(loop, x0, n_steps):
-    return jax.vmap(lambda x: _trajectory_single(loop, x, n_steps))(x0)
-
-
-def simulate(K: ArrayLike, x0: ArrayLike, *, params: Params = PAPER_PARAMS, t_final: float = 5.0, dt: float = 1e-3,
-             u_max: float | None = None, x_ref: ArrayLike | None = None) -> Trajectory:
-
-    """Simulate the nonlinear closed loop and return the whole trajectory (for plots).
-
-    Args:
-        K: feedback gain for ``u = -K (x - x_ref)``: shape (4,), or (1, 4)/(4, 1) as python-control's
-            ``place``/``lqr`` return it.
-        x0: initial state(s), shape (4,) or (N, 4) (rad, rad, rad/s, rad/s).
-        params: plant parameters (Table 1 by default).
-        t_final: simulated time (s); must be a whole number of ``dt`` steps.
-        dt: RK4 step (s).
-        u_max: voltage limit (V), or ``None`` for no saturation (as in the paper).
-        x_ref: reference state, shape (4,); the upright origin by default.
-
-    Returns:
-        :class:`Trajectory` with ``t`` (T,), ``x`` (T, 4) or (N, T, 4), ``u`` (T,) or (N, T),
-        T = t_final/dt + 1, and the verdict of every run.
-
-    Example:
-        >>> from ripjax import simulate, linearize, place, C2
-        >>> A, B, _, _ = linearize()
-        >>> traj = simulate(place(A, B, C2), [0.0, 0.3, 0.0, 0.0])
-        >>> traj.x.shape, int(traj.verdict)
-        ((5001, 4), 0)
-    """
-    n_steps = _checks.n_steps(t_final, dt)
-    loop = make_loop(K, params=params, dt=dt, u_max=u_max, x_ref=x_ref)
-    x0 = _checks.states("x0", x0, loop.K.dtype)
-    batch = x0.reshape(-1, 4)
-    xs, us, verdict, ev, mp, settle = _trajectory_batch(loop, batch, n_steps=n_steps)
-    t = jnp.arange(n_steps + 1, dtype=x0.dtype) * loop.dt
-    ev_t = jnp.where(ev >= 0, ev.astype(x0.dtype) * loop.dt, jnp.nan)
-    lead = x0.shape[:-1]
-    return Trajectory(
-        t,
-        xs.reshape(*lead, *xs.shape[1:]),
-        us.reshape(*lead, us.shape[-1]),
-        verdict.reshape(lead),
-        ev_t.reshape(lead),
-        mp.reshape(lead),
-        settle.reshape(lead),
-    )

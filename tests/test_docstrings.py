@@ -34,7 +34,7 @@ MODULES = _modules_with_examples()
 
 def test_the_examples_are_found():
     # the modules that document their API with examples (a module that loses its examples is noticed)
-    assert {"ripjax.closed_loop", "ripjax.model", "ripjax.place", "ripjax.poles", "ripjax.metrics"} <= set(MODULES)
+    assert {"ripjax.trajectory", "ripjax.model", "ripjax.place", "ripjax.poles", "ripjax.metrics"} <= set(MODULES)
 
 
 @pytest.mark.parametrize("name", MODULES)

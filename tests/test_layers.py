@@ -227,8 +227,9 @@ def test_every_name_the_scripts_import_from_ripjax_exists():
     assert not missing, "\n".join(missing)
 
 
-VIZ_COMPUTES_NOTHING = ("ripjax.closed_loop", "ripjax.metrics", "ripjax.place", "ripjax.linearize", "ripjax.model",
-                        "ripjax.furuta", "ripjax.rig", "ripjax.search", "ripjax.paper", "ripjax.identify")
+VIZ_COMPUTES_NOTHING = ("ripjax.closed_loop", "ripjax.trajectory", "ripjax.metrics", "ripjax.place",
+                        "ripjax.linearize", "ripjax.model", "ripjax.furuta", "ripjax.rig", "ripjax.search",
+                        "ripjax.paper", "ripjax.identify")
 """The computing modules and packages (the closed loop and its verdicts, pole placement, the plant, the rig,
 the searches, the paper's experiments, identification): ``ripjax/viz`` takes what they compute as arguments
 and draws it (issue 19, item 3), so it imports from them only the data of :data:`VIZ_MAY_IMPORT`.  The
@@ -315,7 +316,7 @@ def test_the_viz_rule_catches_a_computation(monkeypatch):
     """Simulating, a search-layer function, a whole computing module and the package face are each reported
     with their line; the listed constants beside them are not."""
     fake = PACKAGE / "viz" / "plots.py"
-    extra = ("\n\ndef _bad():\n    from ..closed_loop import FAIL_ANGLE, simulate\n"
+    extra = ("\n\ndef _bad():\n    from ..closed_loop import FAIL_ANGLE, rollout\n"
              "    from ..search.measures import LIMITS, controller_measures\n    from ..search import measures\n"
              "    import ripjax.metrics\n    from .. import simulate\n")
     text = fake.read_text(encoding="utf-8") + extra
@@ -327,7 +328,7 @@ def test_the_viz_rule_catches_a_computation(monkeypatch):
     monkeypatch.setattr(Path, "read_text", read_text)
     n = text.count("\n")
     bad = [b for b in viz_computing_imports() if b.startswith("ripjax/viz/plots.py")]
-    assert bad == [f"ripjax/viz/plots.py:{n - 4}: ripjax.viz.plots imports ripjax.closed_loop.simulate",
+    assert bad == [f"ripjax/viz/plots.py:{n - 4}: ripjax.viz.plots imports ripjax.closed_loop.rollout",
                    f"ripjax/viz/plots.py:{n - 3}: ripjax.viz.plots imports ripjax.search.measures.controller_measures",
                    f"ripjax/viz/plots.py:{n - 2}: ripjax.viz.plots imports the module ripjax.search.measures",
                    f"ripjax/viz/plots.py:{n - 1}: ripjax.viz.plots imports the module ripjax.metrics",

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import ripjax
-from ripjax.closed_loop import FELL, HELD, Trajectory
+from ripjax.closed_loop import FELL, HELD
+from ripjax.trajectory import Trajectory
 from ripjax.errors import InputError
 from ripjax.metrics import Category, verdicts
 from ripjax.viz.plots import (

@@ -79,8 +79,8 @@ def run(args: argparse.Namespace) -> int:
     note_limits(controllers, u_max)
     K = gains(controllers, params)
 
-    from ..closed_loop import simulate
     from ..metrics import settled_mask
+    from ..trajectory import simulate
     from ..viz.animate import frame_indices, render_animation
     from ..viz.plots import Run
 

@@ -26,8 +26,8 @@ if TYPE_CHECKING:
 
     from numpy.typing import ArrayLike
 
-    from ..closed_loop import Trajectory
     from ..rig import RigProfile
+    from ..trajectory import Trajectory
 
 
 NAME = "simulate"
@@ -115,8 +115,8 @@ def run(args: argparse.Namespace) -> int:
     if rig is not None:
         return _run_rig(args, params, controllers, starts, K, rig)
 
-    from ..closed_loop import simulate
     from ..metrics import HELD, settled_mask, settling_seconds
+    from ..trajectory import simulate
     from ..viz.plots import Run, plot_responses
 
     settings = {"x0": starts, "u_max": args.u_max, "t_final": args.t_final, "dt": args.dt}

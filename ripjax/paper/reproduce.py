@@ -29,10 +29,10 @@ import jax
 import numpy as np
 
 from .._version import version
-from ..closed_loop import Trajectory, simulate
 from ..linearize import controllability_rank, linearize, open_loop_poles
 from ..metrics import FAIL_ANGLE, axis_grid, axis_states, reach_from_mask, settling_seconds, verdicts
 from ..params import PAPER_PARAMS, Params
+from ..trajectory import Trajectory, simulate
 from . import printed as paper
 from .experiments import ExperimentResult, paper_gains, run_experiment
 

@@ -99,8 +99,8 @@ def search_response(runs: dict) -> tuple[np.ndarray, dict] | None:
     runs from it (:func:`ripjax.simulate`, t_f 5 s, under the setting's ``u_max``), labelled by
     :data:`RESPONSE_LABELS`; ``None`` if there is no such start.  ``runs``: one setting of the search's
     summary (``{"C2": record, "gradient": record, ...}``, each record with its gain ``"K"``)."""
-    from ..closed_loop import simulate
     from ..metrics import FAIL_ANGLE, max_pendulum_angle
+    from ..trajectory import simulate
 
     u_max = runs["gradient"]["u_max"]
     for d in RESPONSE_DEPTHS:

@@ -53,7 +53,7 @@ def frame_indices(t: ArrayLike, fps: float) -> np.ndarray:
 
 
 def _check_runs(t, runs) -> dict:
-    """``{label: (x, u, fall time)}`` of ``runs`` (a :class:`~ripjax.closed_loop.Trajectory` or a
+    """``{label: (x, u, fall time)}`` of ``runs`` (a :class:`~ripjax.trajectory.Trajectory` or a
     :class:`~ripjax.viz.responses.Run` each, checked against ``t`` by :func:`~ripjax.viz.responses.run_arrays`)."""
     from .responses import run_arrays
 
@@ -71,7 +71,7 @@ def _check_runs(t, runs) -> dict:
 def fall_times(t: ArrayLike, runs: dict) -> dict:
     """``{label: time}`` at which each run of ``runs`` (``{label: Trajectory or Run}``) fell or blew up,
     ``None`` where it held: the times :func:`render_animation` marks "fell at t = ...", as the runs give
-    them (a :class:`~ripjax.closed_loop.Trajectory`'s verdict and ``event_time``, a
+    them (a :class:`~ripjax.trajectory.Trajectory`'s verdict and ``event_time``, a
     :class:`~ripjax.viz.responses.Run`'s ``event_time``); viz derives none."""
     t = np.asarray(t, dtype=float)
     return {label: fell for label, (_, _, fell) in _check_runs(t, runs).items()}
@@ -94,7 +94,7 @@ def render_animation(
     Args:
         t: (T,) uniform time grid (s).
         runs: one entry per controller (1 to 3 of them, drawn left to right): a
-            :class:`~ripjax.closed_loop.Trajectory` (:func:`ripjax.simulate`'s) or a
+            :class:`~ripjax.trajectory.Trajectory` (:func:`ripjax.simulate`'s) or a
             :class:`~ripjax.viz.responses.Run` ``(x (T, 4), u (T,), event_time)`` (the rig's trace: its true
             state, held voltage and the fall time of :func:`ripjax.rig.rig_verdicts`); the fall drawn is
             the one given (:func:`fall_times`).

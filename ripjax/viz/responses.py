@@ -31,7 +31,7 @@ class Run(NamedTuple):
         x: (T, 4) the state on the time grid.
         u: (T,) the input on the time grid.
         event_time: when the run fell or blew up (s), as the library's verdict says (a
-            :class:`~ripjax.closed_loop.Trajectory`'s or :class:`~ripjax.metrics.Verdicts`' ``event_time``,
+            :class:`~ripjax.trajectory.Trajectory`'s or :class:`~ripjax.metrics.Verdicts`' ``event_time``,
             :func:`ripjax.rig.rig_verdicts` for a rig trace); ``None`` or NaN: it held.
     """
 
@@ -41,7 +41,7 @@ class Run(NamedTuple):
 
 
 def run_arrays(run: Any, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, float | None]:
-    """``(x, u, event_time)`` of a run given as a :class:`~ripjax.closed_loop.Trajectory` (its verdict and
+    """``(x, u, event_time)`` of a run given as a :class:`~ripjax.trajectory.Trajectory` (its verdict and
     ``event_time``) or a :class:`Run` / ``(x, u, event_time)`` triple, checked against the time grid ``t``:
     ``x`` of shape (T, 4), ``u`` (T,), ``event_time`` a time on the grid's span or ``None`` / NaN (held,
     returned as ``None``).  The fall time is the caller's, never derived from ``x``: an ``(x, u)`` pair is
@@ -88,7 +88,7 @@ def plot_responses(t: ArrayLike, trajectories: dict, starts: list[str], *, title
 
     Args:
         t: (T,) time grid.
-        trajectories: ``{name: [run per start]}``; a run is a :class:`~ripjax.closed_loop.Trajectory` or a
+        trajectories: ``{name: [run per start]}``; a run is a :class:`~ripjax.trajectory.Trajectory` or a
             :class:`Run` ``(x (T, 4), u (T,), event_time)`` (see :func:`run_arrays`): its ``event_time``
             marks the fall, as given (viz derives no fall time).
         starts: the column titles, one per start.
