@@ -333,3 +333,40 @@ def test_the_viz_rule_catches_a_computation(monkeypatch):
                    f"ripjax/viz/plots.py:{n - 2}: ripjax.viz.plots imports the module ripjax.search.measures",
                    f"ripjax/viz/plots.py:{n - 1}: ripjax.viz.plots imports the module ripjax.metrics",
                    f"ripjax/viz/plots.py:{n}: ripjax.viz.plots imports ripjax.simulate"], bad
+
+
+MAX_FILE_LINES, MAX_FUNCTION_LINES = 450, 80
+"""Issue 19's sizes: no module in ``ripjax/`` over 450 lines, no function over 80 (a longer one is two
+concepts, or a table that belongs in data)."""
+
+
+def oversized(root: Path = PACKAGE) -> list[str]:
+    """``path: N lines`` for every module over :data:`MAX_FILE_LINES` and ``path:line name: N lines`` for
+    every function over :data:`MAX_FUNCTION_LINES` (decorators and docstring included) below ``root``."""
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        text = path.read_text(encoding="utf-8")
+        where = path.relative_to(root.parent)
+        if text.count("\n") > MAX_FILE_LINES:
+            found.append(f"{where}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                first = min([node.lineno, *(d.lineno for d in node.decorator_list)])
+                if node.end_lineno - first + 1 > MAX_FUNCTION_LINES:
+                    found.append(f"{where}:{node.lineno} {node.name}: {node.end_lineno - first + 1} lines")
+    return found
+
+
+def test_no_module_or_function_is_oversized():
+    bad = oversized()
+    assert not bad, "split these (issue 19: modules <= 450 lines, functions <= 80):\n" + "\n".join(bad)
+
+
+def test_the_size_rule_catches_a_long_module_and_a_long_function(tmp_path):
+    pkg = tmp_path / "ripjax"
+    pkg.mkdir()
+    (pkg / "short.py").write_text("def f():\n    return 1\n", encoding="utf-8")
+    (pkg / "long.py").write_text("x = 1\n" * 451, encoding="utf-8")
+    (pkg / "fat.py").write_text("@decorator\ndef g():\n" + "    y = 1\n" * 79 + "\n\ndef h():\n    pass\n",
+                                encoding="utf-8")
+    assert oversized(pkg) == ["ripjax/fat.py:2 g: 81 lines", "ripjax/long.py: 451 lines"]
