@@ -1,18 +1,22 @@
 """``ripjax design`` as a server: malformed requests, a port in use, bad command lines, a missing extra.
 
 The server (a subprocess, float32 as users run it) must answer every bad request with a clear message
-and keep serving; nothing here needs a browser.
+and keep serving; nothing here needs a browser.  The command-line refusals (bad options, a port in use)
+run ``python -m ripjax.design``'s :func:`ripjax.design.main` in this process: the message and the exit
+code are the subject, not the process (issue 18); a refusal that failed to happen would start a server,
+which these tests forbid (:func:`refused`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import socket
-import subprocess
-import sys
 import urllib.error
 import urllib.request
 
+import jax
 import pytest
 
 pytest.importorskip("bokeh", reason='needs the design extra: pip install ".[design]"')
@@ -110,12 +114,47 @@ def test_the_page_loads_its_javascript_from_the_server_not_a_cdn(server):
     assert status == 200 and len(js) > 100_000
 
 
-def test_a_port_in_use_gives_one_line_and_exit_2(server):
-    r = subprocess.run([sys.executable, "-m", "ripjax.design", "--no-browser", "--port", str(server.port)],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2
-    assert f"port {server.port} on 127.0.0.1 is in use" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+_JAX = ("jax_enable_x64", "jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
+
+
+@pytest.fixture
+def refused(monkeypatch):
+    """``python -m ripjax.design ARGS`` in this process: ``(exit code, stdout, stderr)``.  Starting a server
+    fails the test (the refusal must come before it); JAX's settings, which the entry point changes as
+    a command does, are put back afterwards."""
+    from bokeh.server import server as bokeh_server
+
+    from ripjax.design import main
+
+    def no_server(*args, **kwargs):
+        raise AssertionError("ripjax design started a server instead of refusing the command line")
+
+    monkeypatch.setattr(bokeh_server.Server, "__init__", no_server)
+
+    def run(*args):
+        saved = {k: getattr(jax.config, k) for k in _JAX}
+        out, err = io.StringIO(), io.StringIO()
+        try:
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                try:
+                    code = main(["--no-browser", *args])
+                except SystemExit as exc:  # argparse's refusals
+                    code = exc.code
+        finally:
+            for k, v in saved.items():
+                if getattr(jax.config, k) != v:
+                    jax.config.update(k, v)
+        return code, out.getvalue(), err.getvalue()
+
+    return run
+
+
+def test_a_port_in_use_gives_one_line_and_exit_2(server, refused):
+    code, out, err = refused("--port", str(server.port))  # the real server holds the port
+    assert code == 2
+    assert f"port {server.port} on 127.0.0.1 is in use" in err
+    assert len(err.strip().splitlines()) == 1
+    assert "serving" not in out
     _healthy(server)
 
 
@@ -127,11 +166,8 @@ def test_a_port_in_use_gives_one_line_and_exit_2(server):
     (["--u-max", "-3"], "positive number of volts"),
     (["--params", "/no/such/plant.toml"], "plant.toml"),
 ])
-def test_bad_command_lines_fail_fast_with_one_line(args, message):
-    r = subprocess.run([sys.executable, "-m", "ripjax.design", "--no-browser", "--port", "0", *args],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2
-    assert message in r.stderr
-    assert "serving" not in r.stdout
-
-
+def test_bad_command_lines_fail_fast_with_one_line(refused, args, message):
+    code, out, err = refused("--port", "0", *args)
+    assert code == 2
+    assert message in err
+    assert "serving" not in out
