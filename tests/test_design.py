@@ -100,15 +100,23 @@ def test_the_designer_uses_the_library_verdicts(engine):
     np.testing.assert_array_equal([r.mp for r in got], v.mp)
 
 
+GRID = 8
+"""The maps' grid here: 64 cells, the batch bucket of the 64 Sobol starts (one compiled program for both)."""
+REACH = 0.105
+"""The reaches' grid step (rad) here (the page's is 0.01 rad: 318 + 632 runs per pair; 0.105: 32 + 62, the
+second in the same batch bucket as the map): the check, the engine's reaches are the library's on the same
+grid, needs only a grid."""
+
+
 @pytest.fixture(scope="module")
 def engine():
-    return Engine(DesignSettings(n_sobol=64))
+    return Engine(DesignSettings(n_sobol=64, reach_resolution=REACH))
 
 
 def test_engine_map_and_numbers_equal_the_library(engine, plane="x2x4"):
     p = np.array([-2 + 1.5j, -2 - 1.5j, -4.1, -5.0])
-    r = engine.evaluate(p, plane, 9)
-    ref = reference(p, plane=plane, n=9, n_sobol=64)
+    r = engine.evaluate(p, plane, GRID)
+    ref = reference(p, plane=plane, n=GRID, n_sobol=64, resolution=REACH)
     np.testing.assert_allclose(r.K, ref["K"], rtol=1e-12)
     assert np.array_equal(r.classes, ref["classes"])
     assert round(r.numbers["caught_fraction"] * 64) == ref["caught"]
@@ -121,7 +129,7 @@ def test_engine_response_and_overlay(engine):
     tr = ripjax.simulate(engine.gain(ripjax.C2), [0.0, 0.3, 0.0, 0.0])
     assert resp.peak_u == pytest.approx(float(np.abs(np.asarray(tr.u)).max()))
     assert resp.caught and 0 < resp.settling < 5
-    lines = engine.overlay("C1", "x1x2", 9)
+    lines = engine.overlay("C1", "x1x2", GRID)
     assert lines and all(len(xs) == len(ys) >= 2 for xs, ys in lines)
     # C1's held boundary on the (x1, x2) plane lies near |x2| = 0.54 (the paper's experiment 2)
     ys = np.concatenate([np.abs(y) for _, y in lines])
@@ -158,8 +166,8 @@ def test_after_a_fall_the_designer_reports_when_and_the_numbers_up_to_it(engine)
     assert not resp.held and resp.fell_at == pytest.approx(float(v.event_time[0]))
     assert resp.peak_u == pytest.approx(float(np.abs(u[t <= resp.fell_at]).max()))
     assert resp.peak_u < float(np.abs(u).max())  # the spin after the fall asks for more
-    page = html_numbers(engine.evaluate(ripjax.C1, "x2x4", 9), resp, engine.settings)
+    page = html_numbers(engine.evaluate(ripjax.C1, "x2x4", GRID), resp, engine.settings)
     assert f"fell at t = {resp.fell_at:.2f} s" in page and "MP =" not in page and "up to the fall" in page
     held = engine.response(ripjax.C1, [0.0, 0.3, 0.0, 0.0])
-    assert held.fell_at is None and "MP = 0.300 rad" in html_numbers(engine.evaluate(ripjax.C1, "x2x4", 9), held,
+    assert held.fell_at is None and "MP = 0.300 rad" in html_numbers(engine.evaluate(ripjax.C1, "x2x4", GRID), held,
                                                                      engine.settings)
