@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 
 from ripjax import PAPER_PARAMS
 from ripjax.cli.report import make_report
-from ripjax.search.measures import REGION_PLANE, controller_measures
+from ripjax.search.measures import REGION_PLANE
 from ripjax.viz import report as report_module
 from ripjax.viz.report import build_report, check_reproduction_dir
 from ripjax.viz.screenshot import find_chromium, page_width, screenshot
@@ -80,13 +80,57 @@ SMALL = dict(reach_resolution=0.05, n_box=64, region_points=(9, 7))
 
 
 @pytest.fixture(scope="module")
-def measured(optimized):
-    """The search layer's measures of C1, C2 and the two sets (what ``ripjax report`` passes to viz)."""
-    from ripjax.search.measures import report_measures
+def measuring(optimized):
+    """The search layer's measures of C1, C2 and the two sets (what ``ripjax report`` passes to viz), and
+    the calls ``report_measures`` made to ``controller_measures`` (``[(sets, params, options, result)]``:
+    the tests check the page against what it asked for and got, instead of computing it all again)."""
+    import ripjax.search.measures as search_measures
     from ripjax.viz.recorded import load_optimized_sets
 
-    return report_measures(load_optimized_sets(optimized), PAPER_PARAMS, resolution=SMALL["reach_resolution"],
-                           n_box=SMALL["n_box"], region_points=SMALL["region_points"])
+    calls = []
+    real = search_measures.controller_measures
+
+    def spy(sets, params, **options):
+        result = real(sets, params, **options)
+        calls.append((sets, params, options, result))
+        return result
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(search_measures, "controller_measures", spy)
+        measured = search_measures.report_measures(load_optimized_sets(optimized), PAPER_PARAMS,
+                                                   resolution=SMALL["reach_resolution"], n_box=SMALL["n_box"],
+                                                   region_points=SMALL["region_points"])
+    return measured, calls
+
+
+@pytest.fixture(scope="module")
+def measured(measuring):
+    return measuring[0]
+
+
+@pytest.fixture
+def measured_once(monkeypatch, measured):
+    """``make_report`` answered from the module's measures (computed once, for the same poles and sizes):
+    the search layer's ``report_measures`` is replaced by one that checks it is asked for the module's
+    plant and :data:`SMALL`'s sizes, and returns, for every set it is given (C1, C2 and the file's), the
+    measures already computed for the same poles; a set with other poles fails the test.  For the tests
+    whose subject is which sets a page shows, not their numbers (those are
+    ``test_report_shows_the_measured_numbers``')."""
+    import ripjax.search.measures as search_measures
+
+    def report_measures(entries, params, *, resolution, n_box, region_points, t_final, dt, step=None):
+        assert params == PAPER_PARAMS and (t_final, dt) == (5.0, 1e-3)
+        assert dict(reach_resolution=resolution, n_box=n_box, region_points=tuple(region_points)) == SMALL
+        sets = {"C1": measured.sets["C1"], "C2": measured.sets["C2"], **entries}
+        known = [(np.sort_complex(np.asarray(e["poles"], complex)), name) for name, e in measured.sets.items()]
+        measures = {}
+        for name, e in sets.items():
+            same = [k for p, k in known if np.allclose(p, np.sort_complex(np.asarray(e["poles"], complex)))]
+            assert same, f"{name}: poles {e['poles']} were not measured by the module's fixture"
+            measures[name] = measured.measures[same[0]]
+        return measured._replace(sets=sets, entries=entries, measures=measures)
+
+    monkeypatch.setattr(search_measures, "report_measures", report_measures)
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +160,7 @@ def test_claims_come_from_the_records_not_from_markdown(page):
     assert "-0.3069+3.3250i" in lin and "misprint in eq. (17)" in lin and "2 of 3 printed numbers match" in lin
 
 
-def test_report_shows_the_measured_numbers(page, optimized):
+def test_report_shows_the_measured_numbers(page, optimized, measuring):
     section = _section(page, "Optimised poles")
     names = ("C1", "C2", "optimized:unsaturated", "optimized:caught_u_max_10")
     for name in names:
@@ -129,7 +173,13 @@ def test_report_shows_the_measured_numbers(page, optimized):
 
     sets = {"C1": C1, "C2": C2, "optimized:unsaturated": load_optimized("unsaturated", optimized)["poles"],
             "optimized:caught_u_max_10": load_optimized("caught_u_max_10", optimized)["poles"]}
-    m = controller_measures(sets, PAPER_PARAMS, resolution=0.05, n_box=64, region_points=(9, 7))
+    # the page's numbers are controller_measures' of these sets at these sizes: the one call the report's
+    # measures made, with what it returned
+    [(asked, params, options, m)] = measuring[1]
+    assert list(asked) == list(sets) and params == PAPER_PARAMS
+    for name, poles in sets.items():
+        np.testing.assert_array_equal(np.sort_complex(np.asarray(asked[name])), np.sort_complex(np.asarray(poles)))
+    assert options == dict(resolution=0.05, n_box=64, region_points=(9, 7), t_final=5.0, dt=1e-3, step=None)
     tables = section.split("<h3>Measured with ")[1:]
     assert [t.split("</h3>")[0] for t in tables] == ["no voltage limit", "|u| ≤ 10 V"]
     for table, key in zip(tables, ("none", "10"), strict=True):
@@ -155,20 +205,21 @@ def test_report_has_region_maps_and_sweeps_for_both_limits(page):
     assert section.count("<figcaption>Caught / held / fell over the initial pendulum angle and rate") == 2
 
 
-def test_region_categories_of_the_report_match_verdicts():
+def test_region_categories_of_the_report_match_verdicts(measuring):
     from ripjax.metrics import Category, verdicts
-    from ripjax.place import C2
 
-    m = controller_measures({"C2": C2}, PAPER_PARAMS, limits=(None,), resolution=0.5, n_box=4,
-                            region_points=(5, 4))["C2"]
+    # C2's region map as controller_measures gave it to the module's report (its call, its sizes)
+    [(_, _, options, measures)] = measuring[1]
+    nx, ny = options["region_points"]
+    m = measures["C2"]
     # the grid as the report describes it (REGION_PLANE: x axis, y axis and their ranges; rows are y)
     ax_x, ax_y, xr, yr = REGION_PLANE
-    gx, gy = np.meshgrid(np.linspace(*xr, 5), np.linspace(*yr, 4))
-    x0 = np.zeros((20, 4))
+    gx, gy = np.meshgrid(np.linspace(*xr, nx), np.linspace(*yr, ny))
+    x0 = np.zeros((nx * ny, 4))
     x0[:, int(ax_x[1]) - 1], x0[:, int(ax_y[1]) - 1] = gx.ravel(), gy.ravel()
     v = verdicts(np.asarray(m["K"]), x0)
     cat = m["by_limit"]["none"]["regions"]
-    assert cat.shape == (4, 5)
+    assert cat.shape == (ny, nx)
     np.testing.assert_array_equal(cat.ravel() == Category.FELL, ~v.held)
     np.testing.assert_array_equal(cat.ravel() == Category.CAUGHT, v.caught)
 
@@ -180,7 +231,7 @@ def test_missing_explicit_file_says_how_to_make_one(tmp_path, repro):
     assert "experiments/optimize_poles.py" not in page
 
 
-def test_outside_the_checkout_the_packaged_sets_are_used(tmp_path, repro, optimized, monkeypatch):
+def test_outside_the_checkout_the_packaged_sets_are_used(tmp_path, repro, optimized, monkeypatch, measured_once):
     monkeypatch.chdir(tmp_path)  # no results/optimized_poles.json here
     monkeypatch.setattr(report_module, "packaged_optimized_path", lambda: optimized)
     page = make_report(tmp_path / "r", reproduction_dir=repro, **SMALL).read_text()
@@ -192,8 +243,9 @@ def test_outside_the_checkout_the_packaged_sets_are_used(tmp_path, repro, optimi
     assert "this installation ships no optimised sets" in page and "ripjax optimize" in page
 
 
-def test_report_reads_a_single_ripjax_optimize_result(tmp_path, repro):
+def test_report_reads_a_single_ripjax_optimize_result(tmp_path, repro, measured_once):
     single = tmp_path / "unsat.json"
+    # the poles of optimized:unsaturated (measured by the module's fixture)
     single.write_text(json.dumps({"method": "gradient", "poles": [[-3, 0], [-2.5, 0], [-4, 2], [-4, -2]],
                                   "K": [0, 0, 0, 0], "u_max": None, "theta": [1, 2],
                                   "measures": {"fraction": 0.53125, "reach_x2": 0.9008}}))
