@@ -127,7 +127,11 @@ def _gather_leaf(y, N):
     if jax.process_count() > 1 and not y.is_fully_addressable:
         y = multihost_utils.process_allgather(y, tiled=True)
     y = jnp.asarray(y)
-    return y if y.shape[0] == N else y[:N]  # a slice is a compiled op per shape: none when nothing was padded
+    if y.shape[0] == N:
+        return y
+    # trimmed on the host: an eager slice of a device array compiles a program for every shape (the
+    # suite's 226 eager dynamic_slice compiles), a host copy of a result compiles nothing
+    return jnp.asarray(np.asarray(y)[:N])
 
 
 def gather(y: Any, N: int) -> Any:
