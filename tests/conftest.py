@@ -285,8 +285,9 @@ def pytest_itemcollected(item):
 # ---------------------------------------------------------------- CPU seconds per test (opt-in)
 
 _TIMES = os.environ.get("RIPJAX_TEST_TIMES")
-"""``RIPJAX_TEST_TIMES=FILE``: append ``nodeid<TAB>phase<TAB>wall<TAB>cpu`` for every test phase, where cpu
-counts this process and the subprocesses it waited for.  CPU seconds depend far less on the machine's
+"""``RIPJAX_TEST_TIMES=FILE``: append ``nodeid<TAB>phase<TAB>wall<TAB>cpu<TAB>worker<TAB>start`` for every
+test, where cpu counts this process and the subprocesses it waited for, worker is the xdist worker (``gw0``,
+...) and start the test's start (Unix time): the last two show how the workers' loads end.  CPU seconds depend far less on the machine's
 load than wall-clock, so the suite's budget can be measured while other work runs (docs/testing.md)."""
 
 
@@ -305,4 +306,5 @@ def pytest_runtest_protocol(item, nextitem):
     w0, c0 = time.perf_counter(), cpu()
     yield
     with open(_TIMES, "a") as fh:
-        fh.write(f"{item.nodeid}\tall\t{time.perf_counter() - w0:.3f}\t{cpu() - c0:.3f}\n")
+        fh.write(f"{item.nodeid}\tall\t{time.perf_counter() - w0:.3f}\t{cpu() - c0:.3f}\t"
+                 f"{os.environ.get('PYTEST_XDIST_WORKER', 'main')}\t{time.time() - (time.perf_counter() - w0):.3f}\n")
