@@ -183,11 +183,21 @@ KEEP_TOGETHER = {
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Mark the tests of :data:`KEEP_TOGETHER` with an ``xdist_group`` of their file (before xdist reads
-    the marks); every other test is handed to whichever worker is free."""
+    the marks); every other test is handed to whichever worker is free.
+
+    The files of :data:`KEEP_TOGETHER` come first (each is handed to one worker as a whole), then the
+    other files by their number of slow tests; each file's tests stay together and in order, so its module
+    fixtures are built once.  xdist hands the tests out in this order, so the two workers end on quick
+    single tests, instead of one of them idling while the other runs a large file at the end."""
     for item in items:
         name = item.path.name
         if name in KEEP_TOGETHER and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(name.removesuffix(".py")))
+    import collections
+
+    weight = collections.Counter(item.path for item in items if item.get_closest_marker("slow"))
+    first = {path: k for k, path in enumerate(dict.fromkeys(item.path for item in items))}
+    items.sort(key=lambda item: (item.path.name not in KEEP_TOGETHER, -weight[item.path], first[item.path]))
 
 
 # ---------------------------------------------------------------- the quick loop: pytest -m "not slow"
