@@ -282,6 +282,10 @@ def figure(name, runs, path):
     plt.close(fig)
 
 
+APPENDED = "## The boundary-integral gradient estimator (issue 22)"
+"""The heading of the section ``experiments/boundary_estimator.py`` documents below this script's tables."""
+
+
 def table(all_rows, meta) -> str:
     lines = [f"Made by `{meta['command']}` on {meta['machine']} ({meta['n_train']} training states, "
              f"{meta['evaluations']} evaluation equivalents, held-out {meta['n_heldout']} states; float32).", "",
@@ -509,7 +513,11 @@ def main(argv=None) -> int:
         figure(name + (" (warm compilation cache)" if tag else ""), data["runs"], SDIR / f"gvc_{name}{tag}.png")
         all_rows += summarise(name, data["runs"])
         meta = data["meta"]
-    _write(SDIR / f"gradient_vs_cma{tag}.md", table(all_rows, meta))
+    report = SDIR / f"gradient_vs_cma{tag}.md"
+    text = table(all_rows, meta)
+    # the sections other scripts append (experiments/boundary_estimator.py's) are kept, not dropped
+    kept = report.read_text().partition(APPENDED)[2] if report.exists() else ""
+    _write(report, text.rstrip("\n") + "\n\n" + APPENDED + kept if kept else text)
     print((SDIR / f"gradient_vs_cma{tag}.md").read_text())
     return 0
 
