@@ -45,6 +45,10 @@ POS = """([name, x, y]) => { const m = Bokeh.documents[0].get_model_by_name(name
   return [r.left + pv.frame.x_scale.compute(x), r.top + pv.frame.y_scale.compute(y)]; }"""
 MODEL = """(name) => { const m = Bokeh.documents[0].get_model_by_name(name);
   return m.text !== undefined ? m.text : m.value; }"""
+POLL = {"polling": 100}
+"""How the waits poll: every 100 ms.  Playwright's default ("raf", on every animation frame) keeps the
+page producing frames for as long as a test waits: Chromium used 0.76 CPU-s per 10 s of waiting so, 0.19
+polling every 100 ms (and 0.01-0.05 idle: the page itself does not burn CPU)."""
 MAP = """() => { const d = Bokeh.documents[0].get_model_by_name('map_src').data; const img = d.image[0];
   return {shape: img.shape, values: Array.from(img)}; }"""
 
@@ -80,7 +84,7 @@ def page(server, browser):
     errors = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
     pg.goto(server.url)
-    pg.wait_for_function(READY, timeout=90_000)
+    pg.wait_for_function(READY, timeout=90_000, **POLL)
     pg.errors = errors
     yield pg
     ctx.close()
@@ -88,7 +92,7 @@ def page(server, browser):
 
 def _wait_ready(pg, timeout=60_000):
     pg.wait_for_timeout(150)
-    pg.wait_for_function(READY, timeout=timeout)
+    pg.wait_for_function(READY, timeout=timeout, **POLL)
 
 
 def _shown(pg) -> dict:
@@ -115,8 +119,20 @@ def _poles(pg):
     return ripjax.parse_poles(pg.evaluate(MODEL, "pole_input"))
 
 
+_REFERENCES: dict = {}
+
+
+def _reference(poles):
+    """:func:`reference` for the page's grid and Sobol set, computed once per pole set (C2 is checked by
+    three tests; each reference costs its two axis reaches)."""
+    key = tuple(np.sort_complex(np.round(np.asarray(poles, dtype=complex), 12)))
+    if key not in _REFERENCES:
+        _REFERENCES[key] = reference(poles, n=GRID, n_sobol=SOBOL)
+    return _REFERENCES[key]
+
+
 def _assert_matches_library(shown, poles):
-    ref = reference(poles, n=GRID, n_sobol=SOBOL)
+    ref = _reference(poles)
     np.testing.assert_allclose(shown["K"], ref["K"], rtol=1e-9, atol=1e-12)
     assert shown["n_sobol"] == ref["n_sobol"] == SOBOL
     assert shown["caught"] == ref["caught"]
@@ -153,7 +169,7 @@ def test_drag_moves_the_pair_and_the_views_follow(page, shots):
     before = _shown(page)
     _drag(page, "splane", (-5.0, 3.0), (-2.0, 1.5))
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.includes('-2±1.5j')",
-                           timeout=30_000)
+                           timeout=30_000, **POLL)
     _wait_ready(page)
     p = _poles(page)
     # the conjugate moved along, the real poles stayed where they were
@@ -161,12 +177,12 @@ def test_drag_moves_the_pair_and_the_views_follow(page, shots):
     shown = _shown(page)
     ref = _assert_matches_library(shown, p)
     assert shown["caught"] != before["caught"] or (shown["classes"] != before["classes"]).any()
-    assert ref["caught"] != reference(ripjax.C2, n=GRID, n_sobol=SOBOL)["caught"]
+    assert ref["caught"] != _reference(ripjax.C2)["caught"]
     # a real pole stays on the real axis however it is dragged
     _drag(page, "splane", (-4.1, 0.0), (-3.0, 2.0))
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.includes('-3,') || "
                            "Bokeh.documents[0].get_model_by_name('pole_input').value.endsWith('-3')",
-                           timeout=30_000)
+                           timeout=30_000, **POLL)
     _wait_ready(page)
     p = _poles(page)
     assert np.sum(np.abs(p.imag) == 0) == 2 and np.any(np.isclose(p, -3.0))
@@ -178,7 +194,7 @@ def test_click_on_the_map_gives_the_response_from_there(page):
     x, y = page.evaluate(POS, ["region_map", 1.0, 0.6])
     page.mouse.click(x, y)
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('resp_angles').title.text.includes('[1.0')",
-                           timeout=30_000)
+                           timeout=30_000, **POLL)
     _wait_ready(page)
     start = page.evaluate("() => Bokeh.documents[0].get_model_by_name('start_src').data")
     x0 = [float(start["x"][0]), float(start["y"][0]), 0.0, 0.0]
@@ -207,7 +223,7 @@ def test_invalid_pole_strings_give_an_inline_error_and_the_server_lives_on(page,
         box.fill(text)
         box.press("Enter")
         page.wait_for_function("(e) => Bokeh.documents[0].get_model_by_name('pole_error').text.includes(e)",
-                               arg=expect, timeout=15_000)
+                               arg=expect, timeout=15_000, **POLL)
         assert server.alive()
         with urllib.request.urlopen(server.url + "api/health", timeout=10) as r:
             assert json.load(r)["ok"] is True
@@ -215,9 +231,10 @@ def test_invalid_pole_strings_give_an_inline_error_and_the_server_lives_on(page,
     assert np.allclose(np.sort_complex(ripjax.parse_poles(good)), np.sort_complex(_poles_after_error(page, good)))
     box.fill("C1")
     box.press("Enter")
-    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_error').text === ''", timeout=15_000)
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_error').text === ''",
+                           timeout=15_000, **POLL)
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('pole_input').value.startsWith('-1±3j')",
-                           timeout=15_000)
+                           timeout=15_000, **POLL)
     _wait_ready(page)
     _assert_matches_library(_shown(page), ripjax.C1)
 
@@ -228,22 +245,35 @@ def _poles_after_error(page, good):
     return ripjax.parse_poles(exp["pole_string"])
 
 
+IMPROVED = """() => { const t = Bokeh.documents[0].get_model_by_name('opt_progress').text;
+  const m = t.match(/best ([0-9.]+) \\(start ([0-9.]+)\\)/); return !!m && parseFloat(m[1]) > parseFloat(m[2]); }"""
+
+
 def test_optimise_from_here_moves_the_poles_and_keeps_the_caught_fraction(page, shots):
+    """The optimiser's budget is wall-clock seconds (the page's choice); the test does not rely on how
+    many steps a loaded machine takes in them: it asks for the longest budget (20 s) and presses Stop once
+    the progress line shows a better caught fraction than the start's (at 5 s a loaded machine took too
+    few steps to improve on C1's, and the poles stayed)."""
     before_poles = _poles(page)
     before = _shown(page)
-    # 5 s: at 3 s a loaded machine (two test workers) once took too few steps to improve on C1's caught share
-    page.locator("select[name=opt_seconds]").select_option(label="for 5 s")
+    page.locator("select[name=opt_seconds]").select_option(label="for 20 s")
     page.get_by_role("button", name="Optimise from here").click()
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('opt_progress').text.includes('step')",
-                           timeout=120_000)
+                           timeout=120_000, **POLL)
     page.screenshot(path=str(shots / "design_optimising_1400.png"), full_page=True)
+    page.wait_for_function(IMPROVED, timeout=120_000, **POLL)
+    stop = page.get_by_role("button", name="Stop")
+    if stop.is_enabled():  # not finished on its own meanwhile
+        stop.click()
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('opt_progress').text.includes('data-opt-done')",
-                           timeout=120_000)
+                           timeout=120_000, **POLL)
     _wait_ready(page)
+    done = page.evaluate(MODEL, "opt_progress")
+    assert "data-opt-best" in done, done  # a better set was found and set
     after_poles = _poles(page)
     assert not np.allclose(np.sort_complex(after_poles), np.sort_complex(before_poles)), "the poles did not move"
     after = _shown(page)
-    assert after["caught"] >= before["caught"]
+    assert after["caught"] > before["caught"]
     _assert_matches_library(after, after_poles)
     page.screenshot(path=str(shots / "design_after_optimise_1400.png"), full_page=True)
 
@@ -254,10 +284,10 @@ def test_state_is_in_the_url_and_a_second_tab_opens_it(page, browser, shots):
     ctx = browser.new_context(viewport={"width": 1000, "height": 1100})
     pg2 = ctx.new_page()
     pg2.goto(url)
-    pg2.wait_for_function(READY, timeout=60_000)
+    pg2.wait_for_function(READY, timeout=60_000, **POLL)
     assert np.allclose(np.sort_complex(_poles(pg2)), np.sort_complex(_poles(page)))
     pg2.wait_for_function("() => Bokeh.documents[0].get_model_by_name('tabs_note').text.includes('2 browser tabs')",
-                          timeout=15_000)
+                          timeout=15_000, **POLL)
     pg2.screenshot(path=str(shots / "design_second_tab_1000.png"), full_page=True)
     ctx.close()
 
@@ -266,7 +296,7 @@ def test_bad_link_arguments_are_reported_on_the_page(server, browser):
     ctx = browser.new_context(viewport={"width": 1000, "height": 900})
     pg = ctx.new_page()
     pg.goto(server.url + "?poles=-1,-2,-3&grid=999&plane=zz&x0=a,b")
-    pg.wait_for_function(READY, timeout=60_000)
+    pg.wait_for_function(READY, timeout=60_000, **POLL)
     msgs = pg.evaluate(MODEL, "messages")
     assert "expected 4 poles" in msgs
     assert "too large" in msgs
@@ -275,9 +305,9 @@ def test_bad_link_arguments_are_reported_on_the_page(server, browser):
     _assert_matches_library(_shown(pg), ripjax.C2)  # the defaults are shown
     # poles outside the box and unstable ones are simulated, with a warning
     pg.goto(server.url + "?poles=-0.5,-5,-1%2B3j,-1-3j")
-    pg.wait_for_function(READY, timeout=60_000)
+    pg.wait_for_function(READY, timeout=60_000, **POLL)
     assert "Outside the design box" in pg.evaluate(MODEL, "messages")
     pg.goto(server.url + "?poles=0.5,-5,-1%2B3j,-1-3j")
-    pg.wait_for_function(READY, timeout=60_000)
+    pg.wait_for_function(READY, timeout=60_000, **POLL)
     assert "Unstable design" in pg.evaluate(MODEL, "messages")
     ctx.close()
