@@ -9,7 +9,9 @@ from conftest import run_here
 from ripjax.search.baselines import run_baseline
 from ripjax.search.gradient import SearchSettings, run_search
 
-TINY = ["--n-train", "16", "--n-validation", "32", "--t-final", "0.5", "--float32"]
+TINY = ["--n-train", "16", "--n-validation", "16", "--t-final", "0.5"]
+"""test_search's tiny search on the command line (float64 as the suite, 16 + 16 states: one padded batch, so
+the CMA-ES runs and the gradient run below share their compiled verdict programs; issue 18)."""
 
 
 def _strip(res: dict) -> dict:
@@ -37,12 +39,12 @@ def test_optimize_with_an_evaluation_budget_is_the_same_on_two_runs(here, capsys
 
 
 def test_the_gradient_cap_does_not_count_compilation_and_the_bar_names_the_kept_step(tmp_path, capsys):
-    s = SearchSettings(n_train=16, n_validation=32, eval_every=1, t_final=0.5, steps=3, lr=0.1)
+    s = SearchSettings(n_train=16, n_validation=16, eval_every=1, t_final=0.5, steps=3, lr=0.1)
     # a tiny cap: the first step (it compiles) is not counted, so the run gets exactly two steps
     r3 = run_search(s, tmp_path / "c.json", progress=True, final_measures=False, budget_s=1e-9)
     err = capsys.readouterr().err
     # the bar names what the result keeps: the best training score and its step (item 7)
-    assert "scoring the start on 16 training and 32 validation states" in err
+    assert "scoring the start on 16 training and 16 validation states" in err
     assert f"best train caught={r3['train_hard']:.3f} (step {r3['best_step']})" in err
     assert r3["stopped_by"] == "budget_s" and r3["steps"] == 2 and r3["steps_requested"] == 3
     assert r3["complete"] is True and "improved" in r3 and r3["chosen_by"].startswith("training caught")
@@ -60,7 +62,7 @@ def test_no_better_than_the_start_warns_and_says_so_in_the_file(here, capsys):
 
 
 def test_library_budgets_are_checked():
-    s = SearchSettings(n_train=16, n_validation=32, t_final=0.5)
+    s = SearchSettings(n_train=16, n_validation=16, t_final=0.5)
     with pytest.raises(ValueError, match="give evaluations"):
         run_baseline("cmaes", s)
     with pytest.raises(ValueError, match="evaluations must be a whole number"):
