@@ -8,7 +8,8 @@ from ripjax.errors import InputError
 from ripjax.search.checkpoint import seal
 from ripjax.search.gradient import SearchSettings, checkpoint_path, run_search
 
-SETTINGS = SearchSettings(init="C2", steps=4, n_train=16, n_validation=64, eval_every=2, t_final=0.5)
+SETTINGS = SearchSettings(init="C2", steps=4, n_train=16, n_validation=16, eval_every=2, t_final=0.5, lr=0.1)
+"""test_search's TINY search (the same compiled programs in a run of the suite; 16 + 16 states: one batch)."""
 
 
 @pytest.fixture(scope="module")
