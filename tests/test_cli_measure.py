@@ -60,13 +60,13 @@ def test_optimize_with_a_pole_string_init_and_a_params_file(tmp_path):
     params.write_text(ripjax.params.params_to_toml(ripjax.PAPER_PARAMS.replace(m=0.13)))
     out = tmp_path / "o.json"
     res = cli("optimize", "--init", "-3,-4,-2+1j,-2-1j", "--box", "-30", "-2", "20", "--params", params,
-              "--t-final", "1", "--steps", "2", "--n-train", "16", "--n-validation", "32", "--eval-every", "1",
-              "--objective", "held", "--quiet", "--float32", "--out", out)
+              "--t-final", "0.5", "--steps", "2", "--n-train", "16", "--n-validation", "16", "--eval-every", "1",
+              "--objective", "held", "--quiet", "--out", out)  # test_search's tiny search in float64 (issue 18)
     assert res.returncode == 0, res.stderr
     r = json.loads(out.read_text())
     s = r["settings"]
     assert s["params"]["m"] == pytest.approx(0.13) and s["box"] == {"re_min": -30.0, "re_max": -2.0, "im_max": 20.0}
-    assert s["objective"] == "held" and s["t_final"] == 1.0 and s["init"].startswith("-3")
+    assert s["objective"] == "held" and s["t_final"] == 0.5 and s["init"].startswith("-3")
     assert all(-30 - 1e-6 <= re <= -2 + 1e-6 for re, _ in r["poles"])
 
 
