@@ -13,7 +13,7 @@ import weakref
 
 import numpy as np
 import pytest
-from conftest import reference_run, rows, run_captured, run_here, wait_for_pause
+from conftest import T_FALL, WIRING_T, reference_run, rows, run_captured, run_here, wait_for_pause
 from PIL import Image
 
 import ripjax
@@ -45,7 +45,7 @@ def siblings(folder):
 def sweep1(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep") / "s1"
     res = run_captured(["sweep", "--poles", "-1,-5,-1+3j,-1-3j", "--poles", "C2", "--axis", "x2", "--range", "-0.9",
-                        "0.9", "--points", "7", "--t-final", "1.0", "--out", out])
+                        "0.9", "--points", "7", "--t-final", T_FALL, "--out", out])  # the suite's fall horizon
     assert res.returncode == 0, res.stderr
     return out, res
 
@@ -64,11 +64,11 @@ def test_sweep_1d_writes_csv_figure_and_record(sweep1, gains):
         mp = np.array([float(r[f"MP_{col}_rad"]) for r in table])
         assert all(int(r[f"{col}_fell"]) == (m >= np.pi) for r, m in zip(table, mp, strict=True))
         # an independent reference: scipy DOP853 at 1e-12 for the start x2 = 0.6
-        _, x = reference_run(gains[name], [0, 0.6, 0, 0], t_final=1.0, n_eval=1001)
+        _, x = reference_run(gains[name], [0, 0.6, 0, 0], t_final=T_FALL, n_eval=2001)
         assert abs(mp[5] - min(np.abs(x[:, 1]).max(), 2 * np.pi)) < 1e-6
     record = json.loads((out / "run.json").read_text())
     assert record["precision"] == "float64" and record["params"] == ripjax.PAPER_PARAMS.to_dict()
-    assert record["settings"]["t_final"] == 1.0 and record["settings"]["points"] == [7]
+    assert record["settings"]["t_final"] == T_FALL and record["settings"]["points"] == [7]
     c1 = record["controllers"][0]
     # one name per controller: the label printed, its slug in the columns
     assert c1["label"] == "-1, -5, -1±3j (= C1)" and c1["slug"] == C1_SLUG and c1["source"] == "-1,-5,-1+3j,-1-3j"
@@ -124,24 +124,27 @@ def test_simulate_writes_trajectories_statuses_and_verdicts(tmp_path, gains):
     out = tmp_path / "sim"
     starts = ["0,0.5,0,0", "0,0.7,0,0", "0,0.3,0,1e5"]
     res = run_captured(["simulate", "--poles", "C2", "--poles", "C1", *[a for s in starts for a in ("--x0", s)],
-                        "--u-max", "10", "--t-final", "1.5", "--out", out])
+                        "--u-max", "10", "--t-final", T_FALL, "--out", out])  # C1 drops the 0.7 rad start by 2 s
     assert res.returncode == 0, res.stderr
     names = {f"trajectory_{c}_x0-{k}.csv" for c in ("C2", "C1") for k in (1, 2, 3)}
     assert {p.name for p in out.iterdir()} == names | {"response.png", "run.json", "params.toml"}
     columns = ["t_s", "x1_rad", "x2_rad", "x3_rad_per_s", "x4_rad_per_s", "u_V", "status"]
 
     table = rows(out / "trajectory_C2_x0-1.csv")
-    assert list(table[0]) == columns and len(table) == 1501 and {r["status"] for r in table} == {"held"}
+    assert list(table[0]) == columns and len(table) == 2001 and {r["status"] for r in table} == {"held"}
     data = np.array([[float(r[c]) for c in columns[:-1]] for r in table])
-    _, x_ref = reference_run(gains["C2"], [0, 0.5, 0, 0], t_final=1.5, u_max=10.0, n_eval=1501)
+    _, x_ref = reference_run(gains["C2"], [0, 0.5, 0, 0], t_final=T_FALL, u_max=10.0, n_eval=2001)
     np.testing.assert_allclose(data[:, 1:5], x_ref, atol=1e-6)
     np.testing.assert_allclose(data[:, 5], np.clip(-(x_ref @ np.asarray(gains["C2"])), -10, 10), atol=1e-5)
+    settle = verdicts(gains["C2"], [0, 0.5, 0, 0], t_final=T_FALL, u_max=10.0).settling_time
+    assert 1.0 < settle < T_FALL  # the settled branch of the summary (the library's own settling time)
     assert ("C2 from [0.0, 0.5, 0.0, 0.0]: MP = 0.5000 rad, peak |u| = 3.29 V, held, caught, "
-            "2 % settling time: not reached by t_f = 1.5 s") \
-        in res.stdout
+            f"2 % settling time {float(settle):.2f} s\n") in res.stdout
+    assert ("C1 from [0.0, 0.5, 0.0, 0.0]: MP = 0.5000 rad, peak |u| = 1.62 V, held, not caught (not home by "
+            "t_f = 2 s), 2 % settling time: not reached by t_f = 2 s\n") in res.stdout
 
     # C1 lets the pendulum fall from 0.7 rad: the rows from the library's fall time on are "fell"
-    v = verdicts(gains["C1"], [0, 0.7, 0, 0], t_final=1.5, u_max=10.0)
+    v = verdicts(gains["C1"], [0, 0.7, 0, 0], t_final=T_FALL, u_max=10.0)
     assert int(v.verdict) == 1
     table = rows(out / "trajectory_C1_x0-2.csv")
     t = np.array([float(r["t_s"]) for r in table])
@@ -167,7 +170,7 @@ def test_simulate_writes_trajectories_statuses_and_verdicts(tmp_path, gains):
 def test_animate_two_pole_strings(tmp_path):
     out = tmp_path / "anim"
     res = run_captured(["animate", "--x0", "0,0.7,0,0", "--poles", "C2", "--compare", "-1,-5,-1+3i,-1-3i",
-                        "--t-final", "0.4", "--fps", "5", "--dpi", "40", "--out", out])
+                        "--t-final", WIRING_T, "--fps", "5", "--dpi", "40", "--out", out])
     assert res.returncode == 0, res.stderr
     gif = Image.open(out / "animation.gif")
     assert gif.n_frames == 3 and gif.size == (400, 256)
@@ -408,7 +411,7 @@ def test_optimize_is_a_normal_subcommand(here, monkeypatch, capsys):
 def test_quiet_keeps_the_voltage_limit_warning(here, capsys):
     (here / "opt.json").write_text(json.dumps({"poles": [[-5, 0], [-4.1, 0], [-5, 3], [-5, -3]], "u_max": 10.0}))
     assert run_here(["simulate", "--poles", "optimized", "--optimized", "opt.json", "--x0", "0,0.1,0,0",
-                     "--t-final", "0.01", "--out", "s", "--quiet"]) == 0
+                     "--t-final", WIRING_T, "--out", "s", "--quiet"]) == 0  # animate's compiled loop above
     out = capsys.readouterr()
     assert out.out == ""
     assert "warning: optimized was optimised for |u| <= 10 V and runs here with no limit" in out.err
