@@ -59,11 +59,14 @@ def test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_
 
     from conftest import rows, run_here
 
-    assert run_here(["simulate", "--poles", "C1", "--poles", "C2", "--x0", "0,0.6,0,0", "--t-final", "2.5",
+    from conftest import T_FALL
+
+    # the suite's fall horizon (issue 18): C1 drops the 0.7 rad start at 1.23 s, C2 settles it
+    assert run_here(["simulate", "--poles", "C1", "--poles", "C2", "--x0", "0,0.7,0,0", "--t-final", T_FALL,
                      "--out", "s"]) == 0
     out = capsys.readouterr().out.splitlines()
     fell = next(line for line in out if line.startswith("C1 from"))
-    m = re.fullmatch(r"C1 from \[0\.0, 0\.6, 0\.0, 0\.0\]: fell at t = (\S+) s; up to the fall: "
+    m = re.fullmatch(r"C1 from \[0\.0, 0\.7, 0\.0, 0\.0\]: fell at t = (\S+) s; up to the fall: "
                      r"peak \|u\| = (\S+) V, arm travel (\S+) rad", fell)
     assert m, fell
     assert "MP" not in fell and float(m.group(2)) < 25  # 196 V counting the whirl after the fall
@@ -75,8 +78,8 @@ def test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_
     before = [abs(float(row["u_V"])) for row in table if float(row["t_s"]) <= r["event_time_s"]]
     assert abs(r["peak_abs_u_V"] - max(before)) < 1e-9 and r["peak_and_travel_until"] == "event"
     # the sweep's CSV says when a start fell, beside eq. (27)'s MP
-    assert run_here(["sweep", "--poles", "C1", "--axis", "x2", "--range", "0.5", "0.6", "--points", "2",
-                     "--t-final", "2.5", "--out", "w", "--quiet"]) == 0
+    assert run_here(["sweep", "--poles", "C1", "--axis", "x2", "--range", "0.6", "0.7", "--points", "2",
+                     "--t-final", T_FALL, "--out", "w", "--quiet"]) == 0
     table = rows(here / "w" / "sweep.csv")
     assert table[0]["C1_fell_at_s"] == "" and abs(float(table[1]["C1_fell_at_s"]) - r["event_time_s"]) < 1e-5
 
@@ -84,8 +87,8 @@ def test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_
 def test_long_waits_say_what_they_do_on_stderr_only_when_asked_or_on_a_terminal(here, capsys):
     from conftest import run_here
 
-    argv = ["measure", "--poles", "C2", "--n-validation", "64", "--reach-resolution", "0.05", "--t-final", "0.5",
-            "--float32"]
+    # test_cli_measure's measure run (the same compiled programs in a run of the suite; issue 18)
+    argv = ["measure", "--poles", "C2", "--n-validation", "64", "--reach-resolution", "0.05", "--t-final", "2"]
     assert run_here([*argv, "--out", "a"]) == 0  # stderr is not a terminal here: no feedback
     assert "measure: C2" not in capsys.readouterr().err
     assert run_here([*argv, "--out", "b", "--progress"]) == 0
