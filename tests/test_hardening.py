@@ -141,10 +141,12 @@ def test_2_the_rig_loop_turns_non_finite_measurements_into_blew_up(gains):
 
     loop = make_loop(gains["C2"], u_max=DEFAULT_RIG.u_max)
     x0 = jnp.array([[0, 0.1, 0, 0.0], [0, 0, 0, 0]])
-    for q in (0.0, math.nan):  # an encoder step that underflowed: every reading NaN
-        for delay in (False, True):
+    for delay in (False, True):
+        # one compiled rollout per delay (0.1 s); the encoder constants are its arguments (issue 18)
+        run = jax.jit(jax.vmap(lambda x, rc, delay=delay: rig_rollout(loop, rc, x, 100, 1, delay), in_axes=(0, None)))
+        for q in (0.0, math.nan):  # an encoder step that underflowed: every reading NaN
             rc = (jnp.asarray(DEFAULT_RIG.Ts), jnp.asarray(q), jnp.asarray(DEFAULT_RIG.a))
-            out = jax.vmap(lambda x, rc=rc, delay=delay: rig_rollout(loop, rc, x, 100, 1, delay))(x0)  # 0.1 s
+            out = run(x0, rc)
             assert np.all(np.asarray(out.verdict) == BLEW_UP)
 
 
