@@ -15,7 +15,10 @@ from ripjax.search.checkpoint import read_checkpoint, write_json_atomic
 from ripjax.search.gradient import SearchSettings, checkpoint_path, run_search
 from ripjax.search.space import DesignBox
 
-TINY = dict(n_train=16, n_validation=64, eval_every=2, t_final=0.5, steps=4, lr=0.1)
+TINY = dict(n_train=16, n_validation=16, eval_every=2, t_final=0.5, steps=4, lr=0.1)
+"""The suite's one tiny search (test_checkpoint, test_budgets and the Ctrl-C test below use the same
+settings): 16 training and 16 validation states are one padded batch (one compiled verdict program), and
+every test of the same settings reuses the compiled gradient (issue 18)."""
 
 
 def _run(tmp_path, name, **kw):
@@ -130,18 +133,19 @@ def test_cli_refuses_foreign_checkpoint(tmp_path):
 
 @pytest.mark.slow
 def test_cli_ctrl_c_then_resume_loses_nothing(tmp_path):
-    """Interrupt a real `ripjax optimize` run with SIGINT right after its third checkpoint (the test hook
+    """Interrupt a real `ripjax optimize` run with SIGINT right after its second checkpoint (the test hook
     of ``ripjax._testhook`` pauses it there), then finish it with --resume: every step exactly once (the
-    library's resume is compared bit for bit with an uninterrupted run above); the resume runs in this process."""
+    library's resume is compared bit for bit with an uninterrupted run above); the resume runs in this process,
+    on TINY's settings, so it reuses the compiled programs of the tests above."""
     import signal
 
     out = tmp_path / "run.json"
-    args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "6", "--n-train", "16", "--n-validation", "64",
-            "--eval-every", "2", "--t-final", "0.5", "--quiet"]
+    args = [sys.executable, "-m", "ripjax.cli", "optimize", "--steps", "4", "--n-train", "16", "--n-validation", "16",
+            "--eval-every", "2", "--t-final", "0.5", "--lr", "0.1", "--quiet"]
     # a suite started in the background (`cmd &` in a script) runs with SIGINT ignored and its children
     # inherit that (ripjax, like Python, then leaves Ctrl-C ignored, as a background job should): give the
     # child the default disposition, as a terminal does.
-    env = {**os.environ, "RIPJAX_TEST_PAUSE": "checkpoint:3", "RIPJAX_TEST_PAUSE_S": "120"}
+    env = {**os.environ, "RIPJAX_TEST_PAUSE": "checkpoint:2", "RIPJAX_TEST_PAUSE_S": "120"}
     proc = subprocess.Popen(args + ["--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     wait_for_pause(proc, "checkpoint")
@@ -149,11 +153,12 @@ def test_cli_ctrl_c_then_resume_loses_nothing(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     ckpt = checkpoint_path(out)
-    assert read_checkpoint(ckpt)["step"] == 3 and not out.exists()
+    assert read_checkpoint(ckpt)["step"] == 2 and not out.exists()
     # the resume in this process: the interrupted process is the subject, the resume reads what it left
     done = run_captured(args[3:] + ["--out", str(out), "--resume"])
     assert done.returncode == 0, done.stderr
     result = json.loads(out.read_text())
-    assert result["steps"] == 6 and result["complete"]
+    assert result["steps"] == 4 and result["complete"]
+    assert result["settings"] == SearchSettings(**TINY).to_dict()  # the CLI's run is TINY's
     steps = [h["step"] for h in result["history"]]
-    assert steps == list(range(7))  # every step exactly once: nothing lost, nothing repeated
+    assert steps == list(range(5))  # every step exactly once: nothing lost, nothing repeated
