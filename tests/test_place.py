@@ -78,8 +78,10 @@ def test_gain_is_differentiable_in_the_poles(lin):
         return ripjax.place(A, B, jnp.stack([-a + 0j, -b + 0j, -c + 1j * w, -c - 1j * w]))
 
     theta = jnp.array([5.0, 4.1, 5.0, 3.0])
-    J = jax.jacfwd(k_of)(theta)
-    Jr = jax.jacrev(k_of)(theta)
+    # jitted: one compiled program per mode instead of every op of place compiled eagerly (4.4 -> 0.8 CPU-s,
+    # issue 18); place runs on traced poles either way
+    J = jax.jit(jax.jacfwd(k_of))(theta)
+    Jr = jax.jit(jax.jacrev(k_of))(theta)
     h = 1e-6
     fd = np.stack([(np.asarray(k_of(theta + h * e)) - np.asarray(k_of(theta - h * e))) / (2 * h)
                    for e in np.eye(4)], axis=1)
