@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import reference_run
+from conftest import T_FALL, reference_run
 
 import ripjax
 from ripjax.closed_loop import make_loop
@@ -70,23 +70,30 @@ def test_mp_includes_the_start_and_shapes(gains):
     assert ripjax.max_pendulum_angle(K, x0[0, 0]).shape == ()
 
 
+def _mp(k, x):
+    """MP over the suite's fall horizon: the gradient tests below share its compiled programs (one start: its
+    forward and reverse derivatives; a padded batch: the value), issue 18."""
+    return ripjax.max_pendulum_angle(k, x, t_final=T_FALL)
+
+
 def test_fallen_runs_give_finite_mp_and_finite_gradients(gains):
     K = gains["C1"]
     x0 = jnp.array([[0.0, 1.0, 0.0, 0.0], [0.0, 1.5, 0.0, 30.0], [0.0, 3.0, 0.0, 0.0]])
-    mp = ripjax.max_pendulum_angle(K, x0)
-    assert bool(jnp.all(jnp.isfinite(mp))) and bool(jnp.all(mp >= math.pi))
-    g = jax.jacfwd(lambda k: ripjax.max_pendulum_angle(k, x0))(K)
-    assert bool(jnp.all(jnp.isfinite(g)))
-    g = jax.grad(lambda k: jnp.sum(ripjax.max_pendulum_angle(k, x0)))(K)
-    assert bool(jnp.all(jnp.isfinite(g)))
+    mp = _mp(K, x0)
+    assert bool(jnp.all(jnp.isfinite(mp))) and bool(jnp.all(mp >= math.pi))  # all three fell within T_FALL
+    for x in x0:  # forward and reverse mode, start by start, in K and in the start
+        g = jax.jacfwd(_mp)(K, x)
+        assert bool(jnp.all(jnp.isfinite(g)))
+        g = jax.grad(_mp, argnums=(0, 1))(K, x)
+        assert bool(jnp.all(jnp.isfinite(g[0]))) and bool(jnp.all(jnp.isfinite(g[1])))
     # an absurd gain blows up numerically: frozen, finite, counted as a fall
-    assert float(ripjax.max_pendulum_angle(jnp.array([0.0, 1e5, 0.0, 1e5]), x0[0])) >= math.pi
+    assert float(_mp(jnp.array([0.0, 1e5, 0.0, 1e5]), x0[0])) >= math.pi
 
 
 def test_gradients_match_central_differences(gains):
     K = gains["C2"]
     x0 = jnp.array([0.3, 0.05, 0.0, 0.5])  # the maximum of |x2| lies inside (0, t_f)
-    f = lambda k, x: ripjax.max_pendulum_angle(k, x, t_final=2.0)  # noqa: E731
+    f = _mp
     gK, gx = (np.asarray(g) for g in jax.grad(f, argnums=(0, 1))(K, x0))  # one reverse pass (one compile)
     gK_fwd = np.asarray(jax.jacfwd(f, argnums=0)(K, x0))
     np.testing.assert_allclose(gK, gK_fwd, rtol=1e-10)
@@ -101,10 +108,10 @@ def test_gradients_match_central_differences(gains):
 def test_vmap_over_gains_equals_a_loop(gains):
     Ks = jnp.stack([gains["C1"], gains["C2"]])
     x0 = jnp.array([[0.0, 0.55, 0.0, 0.0], [0.0, 0.7, 0.0, 0.0]])
-    batched = jax.vmap(lambda k: ripjax.max_pendulum_angle(k, x0))(Ks)
-    looped = jnp.stack([ripjax.max_pendulum_angle(k, x0) for k in Ks])
+    batched = jax.vmap(lambda k: _mp(k, x0))(Ks)
+    looped = jnp.stack([_mp(k, x0) for k in Ks])
     np.testing.assert_allclose(np.asarray(batched), np.asarray(looped), rtol=1e-12)
-    table = ripjax.metrics.max_pendulum_angle_table(Ks, x0)
+    table = ripjax.metrics.max_pendulum_angle_table(Ks, x0, t_final=T_FALL)
     np.testing.assert_allclose(np.asarray(table), np.asarray(looped), rtol=1e-12)
 
 
