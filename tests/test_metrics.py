@@ -51,13 +51,15 @@ def test_one_settling_time_the_trajectory_the_verdicts_and_the_recorded_arrays(g
     from ripjax.metrics import settling_seconds
     from ripjax.search.problem import sobol_states
 
-    X = np.concatenate([sobol_states(45, seed=4) * 0.4, [[0.0, 0.0, 0.0, 0.0], [0.0, 1.2, 0.0, 0.0]]])
+    # 16 starts (one padded batch for the verdicts), each simulated alone: the programs of the other tests
+    # here (a 16-row verdict batch, a one-start trajectory) instead of a 48-row trajectory of its own (issue 18)
+    X = np.concatenate([sobol_states(14, seed=4) * 0.4, [[0.0, 0.0, 0.0, 0.0], [0.0, 1.2, 0.0, 0.0]]])
     for name in ("C1", "C2"):
-        tr = ripjax.simulate(gains[name], X)
+        runs = [ripjax.simulate(gains[name], x) for x in X]
         v = verdicts(gains[name], X)
-        t = np.asarray(tr.t)
-        recorded = [settling_time(t, np.asarray(tr.x[k])) if bool(v.held[k]) else None for k in range(len(X))]
-        mine = [settling_seconds(s) for s in tr.settling_time]
+        t = np.asarray(runs[0].t)
+        recorded = [settling_time(t, np.asarray(tr.x)) if bool(v.held[k]) else None for k, tr in enumerate(runs)]
+        mine = [settling_seconds(tr.settling_time) for tr in runs]
         assert mine == recorded == [settling_seconds(s) for s in v.settling_time]
         kinds = {None if r is None else ("zero" if r == 0 else "positive") for r in recorded}
         assert kinds == {None, "zero", "positive"}  # never out of the band, settled later, and not settled
@@ -81,9 +83,10 @@ def test_arm_limit_and_tolerances(gains):
 def test_one_verdict_everywhere(gains):
     K = gains["C1"]
     x0 = [0.0, 1.2, 0.0, 0.0]  # C1 lets this one fall
-    tr = ripjax.simulate(K, x0, t_final=10.0)
-    mp = float(ripjax.max_pendulum_angle(K, x0, t_final=10.0))
-    v = verdicts(K, [x0], t_final=10.0)
+    # the file's horizon (5 s): the one-start trajectory and MP programs of the other tests here (issue 18)
+    tr = ripjax.simulate(K, x0)
+    mp = float(ripjax.max_pendulum_angle(K, x0))
+    v = verdicts(K, [x0])
     assert int(tr.verdict) == FELL == int(v.verdict[0])
     assert float(tr.mp) == pytest.approx(mp, rel=1e-12) == pytest.approx(float(v.mp[0]), rel=1e-12)
     # the fall time is the first sample with |x2| >= pi
