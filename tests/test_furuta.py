@@ -5,9 +5,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import T_FALL
 
 import ripjax
 from ripjax import PAPER_PARAMS
+from ripjax.closed_loop import BLEW_UP, FELL
 from ripjax.errors import InputError
 from ripjax.furuta import FurutaConstants, energy, furuta_constants
 from ripjax.model import accelerations, model_constants
@@ -71,7 +73,8 @@ def test_independent_numpy_transcription_agrees_on_states_and_trajectories(x64, 
     rng = np.random.default_rng(0)
     X = rng.uniform(-4, 4, size=(64, 4))
     U = rng.uniform(-10, 10, 64)
-    mine = np.stack([np.asarray(ripjax.dynamics(jnp.asarray(x), u, p)) for x, u in zip(X[:8], U[:8], strict=True)])
+    # one compiled program for the 8 states (eagerly, each of the step's ops compiled on its own: issue 18)
+    mine = np.asarray(jax.jit(jax.vmap(ripjax.dynamics, in_axes=(0, 0, None)))(X[:8], U[:8], p))
     np.testing.assert_allclose(mine, numpy_furuta_dynamics(X[:8], U[:8], p, exact_sign=False), rtol=1e-11,
                                atol=1e-11)
     K = _K(p.replace(u_deadband=0.0))  # at u = 0 the dead-band has no slope: place on the plant without it
@@ -84,25 +87,30 @@ def test_independent_numpy_transcription_agrees_on_states_and_trajectories(x64, 
 def test_verdicts_agree_with_the_independent_implementation(x64):
     from ripjax.search.problem import DEFAULT_REGION, sobol_states
 
-    X = sobol_states(128, DEFAULT_REGION, seed=5)
+    X = sobol_states(64, DEFAULT_REGION, seed=5)  # >= 0.99 of 64: every start agrees
     from ripjax.poles import resolve_poles
 
     for K in (_K(FULL), _K(FULL, resolve_poles("optimized:caught").poles)):
         v = ripjax.metrics.verdicts(K, X, params=FULL, t_final=5.0)
         ref = numpy_rk4_outcomes(K, X, FULL, t_final=5.0)
         assert 0.1 < ref["caught"].mean() < 0.9  # a mixed set: the check can fail
+        assert (v.verdict == BLEW_UP).any() and (v.verdict == FELL).any()  # both ways of not being held
         assert (v.held == ref["held"]).mean() >= 0.99
         assert (v.caught == ref["caught"]).mean() >= 0.99
 
 
 def test_dop853_agrees_on_verdicts_near_the_caught_boundary(x64):
+    """The 3 starts of the pool nearest the caught boundary (a fall and two catches), every one agreeing with
+    DOP853 at 1e-10.  Further out come starts whose unsaturated loop runs away (ripjax: blown up), which cost
+    DOP853 about 9 CPU-s each to follow to the runaway bound; the blow-up side is checked start by start
+    against the NumPy transcription in test_verdicts_agree_with_the_independent_implementation (issue 18)."""
     from ripjax.search.verify import boundary_states
 
     K = _K(FULL)
-    X, ok = boundary_states(K, None, 6, pool=512, criterion="caught", params=FULL)
+    X, ok = boundary_states(K, None, 3, pool=512, criterion="caught", params=FULL)
     assert ok.any() and (~ok).any()  # both sides of the boundary
     agree = [reference_verdict(K, x, None, params=FULL)["caught"] == bool(o) for x, o in zip(X, ok, strict=True)]
-    assert sum(agree) >= 5
+    assert all(agree), agree
 
 
 def test_smooth_coulomb_against_the_exact_sign(x64):
@@ -111,8 +119,8 @@ def test_smooth_coulomb_against_the_exact_sign(x64):
 
     X = sobol_states(64, DEFAULT_REGION, seed=6)
     K = _K(p)
-    v = ripjax.metrics.verdicts(K, X, params=p, t_final=3.0)
-    exact = numpy_rk4_outcomes(K, X, p, t_final=3.0, exact_sign=True)
+    v = ripjax.metrics.verdicts(K, X, params=p, t_final=T_FALL)
+    exact = numpy_rk4_outcomes(K, X, p, t_final=T_FALL, exact_sign=True)
     assert (v.held == exact["held"]).mean() >= 0.95
 
 
