@@ -52,14 +52,14 @@ def test_at_1280_px_the_figures_are_shown_at_their_drawn_size(tmp_path):
     sync_api = pytest.importorskip("playwright.sync_api")
     from ripjax.cli.report import make_report
 
-    # two of the packaged sets, measured at the smallest sizes (every set is measured for the page: the
-    # view, not the number of sets or their numbers, is the subject here; the figures' drawn size does not
-    # depend on the grids)
+    # two of the packaged sets (every set is measured for the page: the view, not the number of sets, is
+    # the subject here), at test_report.py's sizes: the same compiled programs (measured alone, smaller
+    # grids cost 11.8 CPU-s against 15.7, but in one process after test_report 10.5 against 8.6)
     shipped = json.loads(Path(packaged_optimized_path()).read_text())
     two = tmp_path / "two.json"
     two.write_text(json.dumps({k: shipped[k] for k in ("caught", "caught_u_max_10")}))
     page = make_report(tmp_path / "r", reproduction_dir=ROOT / "results" / "paper", optimized_path=two,
-                       reach_resolution=0.5, n_box=4, region_points=(5, 4))
+                       reach_resolution=0.05, n_box=64, region_points=(9, 7))
     shots = Path(os.environ.get("RIPJAX_SCREENSHOTS", tmp_path / "shots"))
     shots.mkdir(parents=True, exist_ok=True)
     with sync_api.sync_playwright() as p:
