@@ -1,11 +1,13 @@
 """The smooth surrogate: bounds, NaN safety, smooth clip, forward-mode gradients vs central differences."""
 
+import functools
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import T_FALL
 
 import ripjax
 from ripjax.closed_loop import make_loop
@@ -17,7 +19,10 @@ from ripjax.search.surrogate import SurrogateConfig, chunking, smooth_clip, soft
 CFG = SurrogateConfig()
 
 
+@functools.partial(jax.jit, static_argnames=("u_max",))
 def _soft(K, x0, u_max=None, width=0.5):
+    """One start's soft outcome, jitted here: one compiled program per saturation for every call of this file
+    (and one for its forward-mode derivative) instead of the scan's eager ops per call (issue 18)."""
     loop = make_loop(K, u_max=u_max, sat_width=width if u_max is not None else None)
     return soft_outcome(loop, jnp.asarray(x0, loop.K.dtype), 5000, CFG)[:3]
 
@@ -47,18 +52,20 @@ def test_fallen_runs_are_finite_with_finite_gradients(gains):
 
 def test_smooth_clip():
     u = jnp.linspace(-30.0, 30.0, 601)
+    # the width is an argument: one compiled slope for the three widths (a closed-over width compiled each)
+    slopes = jax.jit(jax.vmap(jax.grad(smooth_clip), in_axes=(0, None, None)))
     for w in (1.0, 0.1, 0.01):
         y = smooth_clip(u, 10.0, w)
         assert float(jnp.max(jnp.abs(y - jnp.clip(u, -10.0, 10.0)))) <= w * math.log(2) + 1e-6
         assert bool(jnp.all(jnp.diff(y) >= -1e-12))  # monotone
         near = jnp.linspace(-10.0 - 5 * w, 10.0 + 5 * w, 101)  # a non-zero slope through the corners
-        slope = jax.vmap(jax.grad(lambda v, w=w: smooth_clip(v, 10.0, w)))(near)
+        slope = slopes(near, 10.0, w)
         assert bool(jnp.all(slope > 1e-3))
     np.testing.assert_array_equal(np.asarray(smooth_clip(u, jnp.inf, 0.5)), np.asarray(u))
 
 
 def test_hard_fraction_matches_the_paper_loop(gains):
-    X = jnp.asarray(sobol_states(64, seed=3))
+    X = jnp.asarray(sobol_states(16, seed=3))  # 16: the MP batch of test_soft_mp_bounds' program
     sur, hard, S, mp, _ = surrogate_batch(make_loop(gains["C2"]), X, CFG.tau, CFG.softness, n_steps=5000, config=CFG,
                                        objective="held")
     true = np.asarray(ripjax.max_pendulum_angle(gains["C2"], X))
@@ -69,13 +76,16 @@ def test_hard_fraction_matches_the_paper_loop(gains):
 
 @pytest.mark.parametrize("objective,where,u_max", [
     *[("caught", w, u) for w in ("C1", "C2", "random") for u in (None, 10.0)],
-    ("held", "C2", None), ("held", "random", 10.0),
+    ("held", "random", 10.0),
 ])
 def test_gradient_through_the_whole_chain_matches_central_differences(objective, where, u_max):
-    """theta -> poles -> K -> rollouts -> surrogate, forward mode against central differences (float64)."""
-    settings = SearchSettings(init="C2", u_max=u_max, n_train=32, t_final=2.0, objective=objective,
+    """theta -> poles -> K -> rollouts -> surrogate, forward mode against central differences (float64).
+
+    Each (objective, saturation) pair compiles its own gradient kernel (~7 CPU-s): the saturations are
+    covered under the caught objective, the held indicator with the smoothed clip (issue 18)."""
+    settings = SearchSettings(init="C2", u_max=u_max, n_train=16, t_final=T_FALL, objective=objective,
                               grad_clip_quantile=None)  # the exact gradient of the surrogate
-    X = jnp.asarray(sobol_states(32, settings.region, seed=5))
+    X = jnp.asarray(sobol_states(16, settings.region, seed=5))
     vg = make_value_and_grad(settings, X)
     if where == "random":
         # a seeded random point in the part of the box where some starts are caught (a gradient exists)
