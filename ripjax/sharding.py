@@ -129,6 +129,8 @@ def _gather_leaf(y, N):
     y = jnp.asarray(y)
     if y.shape[0] == N:
         return y
+    if isinstance(y, jax.core.Tracer):  # a kernel that closed over a traced gain (jax.grad over K): slice it
+        return y[:N]
     # trimmed on the host: an eager slice of a device array compiles a program for every shape (the
     # suite's 226 eager dynamic_slice compiles), a host copy of a result compiles nothing
     return jnp.asarray(np.asarray(y)[:N])
