@@ -209,80 +209,152 @@ reproduction (their own ``pytestmark``), and files whose module fixture costs se
 report, a GIF, a search run)."""
 
 SLOW_TESTS = {
-    "test_population.py": {"test_a_population_equals_independent_single_searches",
-        "test_the_gradient_direction_climbs_the_hard_fraction",
-        "test_optimize_defaults_to_the_hybrid_within_its_evaluations"},
-    "test_budgets.py": {"test_optimize_with_an_evaluation_budget_is_the_same_on_two_runs",
-        "test_the_gradient_cap_does_not_count_compilation_and_the_bar_names_the_kept_step"},
-    "test_cli.py": {"test_existing_results_are_kept_without_force",
-        "test_second_writer_is_refused_and_sigkill_keeps_the_old_folder",
-        "test_simulate_writes_trajectories_statuses_and_verdicts", "test_sweep_1d_writes_csv_figure_and_record",
-        "test_sweep_2d_with_a_parameter_file_and_force"},
-    "test_boundary.py": {"test_the_gradient_equals_central_differences_of_the_hard_fraction_on_the_same_lines",
+    "test_boundary.py": {
         "test_each_crossing_moves_as_the_implicit_function_theorem_says",
+        "test_the_gradient_equals_central_differences_of_the_hard_fraction_on_the_same_lines",
         "test_the_grid_is_the_librarys_verdicts_and_the_value_its_monte_carlo_fraction",
-        "test_the_search_driver_ascends_the_boundary_gradient_and_counts_its_rollouts"},
-    "test_cli_measure.py": {"test_measure_writes_what_the_library_measures",
+        "test_the_search_driver_ascends_the_boundary_gradient_and_counts_its_rollouts",
+    },
+    "test_budgets.py": {
+        "test_optimize_with_an_evaluation_budget_is_the_same_on_two_runs",
+        "test_the_gradient_cap_does_not_count_compilation_and_the_bar_names_the_kept_step",
+    },
+    "test_cli.py": {
+        "test_animate_two_pole_strings",
+        "test_existing_results_are_kept_without_force",
+        "test_second_writer_is_refused_and_sigkill_keeps_the_old_folder",
+        "test_sigterm_removes_the_partial_output",
+        "test_simulate_writes_trajectories_statuses_and_verdicts",
+        "test_sweep_1d_writes_csv_figure_and_record",
+        "test_sweep_2d_with_a_parameter_file_and_force",
+    },
+    "test_cli_measure.py": {
+        "test_measure_writes_what_the_library_measures",
         "test_optimize_with_a_pole_string_init_and_a_params_file",
-        "test_simulate_and_sweep_say_held_and_caught_separately"},
-    "test_cli_rig.py": {"test_animate_rig", "test_measure_rig_equals_rig_measures",
-        "test_optimize_rig_writes_a_result_the_other_commands_read", "test_simulate_rig_default",
-        "test_simulate_rig_file_with_its_own_ts_and_u_max_over_the_profile", "test_sweep_rig_verdicts"},
-    "test_design.py": {"test_engine_map_and_numbers_equal_the_library", "test_engine_response_and_overlay",
-        "test_the_designer_uses_the_library_verdicts"},
+        "test_simulate_and_sweep_say_held_and_caught_separately",
+    },
+    "test_cli_output.py": {"test_a_full_disk_leaves_nothing_and_names_the_file"},
+    "test_cli_rig.py": {
+        "test_animate_rig",
+        "test_measure_rig_equals_rig_measures",
+        "test_optimize_rig_writes_a_result_the_other_commands_read",
+        "test_simulate_rig_default",
+        "test_simulate_rig_file_with_its_own_ts_and_u_max_over_the_profile",
+        "test_sweep_rig_verdicts",
+    },
+    "test_design.py": {
+        "test_engine_map_and_numbers_equal_the_library",
+        "test_engine_response_and_overlay",
+        "test_the_designer_uses_the_library_verdicts",
+    },
     "test_docs_examples.py": {"test_the_example_prints_what_the_page_shows"},
     "test_docstrings.py": {"test_docstring_examples_run"},
     "test_experiments.py": {"test_axis_reach"},
-    "test_export.py": {"test_the_sequences_exercise_both_clips_and_the_filter",  # these share the rig trace (4 s)
-        "test_the_compiled_c_gives_ripjaxs_voltages_on_ripjaxs_counts",
-        "test_init_starts_the_rate_filter_again_from_rest", "test_the_compiled_c_runs_the_rig_loop",
-        "test_the_python_module_gives_the_same_voltages", "test_the_python_module_and_the_c_give_the_same_bits",
+    "test_export.py": {
+        "test_init_starts_the_rate_filter_again_from_rest",
         "test_octave_runs_the_matlab_function_to_the_same_voltages",
-        "test_the_linear_model_of_the_sampled_loop_follows_the_rig_loop"},
-    "test_first_day.py": {"test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_caught",
-        "test_long_waits_say_what_they_do_on_stderr_only_when_asked_or_on_a_terminal"},
-    "test_furuta.py": {"test_dop853_agrees_on_verdicts_near_the_caught_boundary",
+        "test_the_compiled_c_gives_ripjaxs_voltages_on_ripjaxs_counts",
+        "test_the_compiled_c_runs_the_rig_loop",
+        "test_the_linear_model_of_the_sampled_loop_follows_the_rig_loop",
+        "test_the_python_module_and_the_c_give_the_same_bits",
+        "test_the_python_module_gives_the_same_voltages",
+        "test_the_sequences_exercise_both_clips_and_the_filter",
+    },
+    "test_first_day.py": {
+        "test_a_fall_reports_numbers_up_to_the_fall_and_settling_is_named_apart_from_caught",
+        "test_long_waits_say_what_they_do_on_stderr_only_when_asked_or_on_a_terminal",
+    },
+    "test_furuta.py": {
+        "test_dop853_agrees_on_verdicts_near_the_caught_boundary",
         "test_energy_is_conserved_without_friction_and_input",
         "test_independent_numpy_transcription_agrees_on_states_and_trajectories",
-        "test_smooth_coulomb_against_the_exact_sign", "test_the_models_differ_where_the_pendulum_leans",
-        "test_verdicts_agree_with_the_independent_implementation"},
-    "test_hardening.py": {"test_1_force_refuses_the_cwd_the_checkout_and_foreign_folders",
+        "test_smooth_coulomb_against_the_exact_sign",
+        "test_the_models_differ_where_the_pendulum_leans",
+        "test_verdicts_agree_with_the_independent_implementation",
+    },
+    "test_hardening.py": {
+        "test_1_force_refuses_the_cwd_the_checkout_and_foreign_folders",
         "test_2_the_rig_loop_turns_non_finite_measurements_into_blew_up",
-        "test_3_the_designer_api_takes_the_near_real_set", "test_9_a_real_optimize_process_exits_143_on_sigterm"},
-    "test_identify.py": {"test_the_fits_jacobian_equals_central_differences",
-        "test_identify_recovers_the_plant_and_writes_what_it_says",
+        "test_3_the_designer_api_takes_the_near_real_set",
+        "test_9_a_real_optimize_process_exits_143_on_sigterm",
+    },
+    "test_identify.py": {
         "test_bad_input_on_the_command_line_is_one_line_exit_2_and_nothing_written",
-        "test_the_open_loop_response_matches_dop853_on_both_models"},
-    "test_metrics.py": {"test_measures_of_c2", "test_one_verdict_everywhere",
-                        "test_one_settling_time_the_trajectory_the_verdicts_and_the_recorded_arrays",
-        "test_the_boundary_check_agrees_with_dop853_for_the_caught_criterion"},
+        "test_identify_recovers_the_plant_and_writes_what_it_says",
+        "test_the_fits_jacobian_equals_central_differences",
+        "test_the_open_loop_response_matches_dop853_on_both_models",
+    },
+    "test_kernels.py": {"test_a_traced_horizon_gives_the_static_scans_outcomes_bit_for_bit"},
+    "test_metrics.py": {
+        "test_measures_of_c2",
+        "test_one_settling_time_the_trajectory_the_verdicts_and_the_recorded_arrays",
+        "test_one_verdict_everywhere",
+        "test_the_boundary_check_agrees_with_dop853_for_the_caught_criterion",
+    },
     "test_params.py": {"test_grad_and_vmap_over_params"},
-    "test_place.py": {"test_every_traced_calling_style_agrees_with_the_concrete_gain",
-        "test_gain_is_differentiable_in_the_poles", "test_the_pipeline_users_write_first_compiles"},
+    "test_place.py": {
+        "test_every_traced_calling_style_agrees_with_the_concrete_gain",
+        "test_gain_is_differentiable_in_the_poles",
+        "test_return_error_under_jit_flags_what_the_concrete_check_refuses",
+        "test_the_pipeline_users_write_first_compiles",
+    },
     "test_plots.py": {"test_region_map_categories_are_the_verdicts"},
-    "test_presets.py": {"test_optimize_rig_designs_around_the_given_plant", "test_simulate_a_preset_on_its_rig",
-        "test_the_gradient_search_runs_on_the_full_model", "test_the_designer_runs_on_a_preset"},
+    "test_population.py": {
+        "test_a_population_equals_independent_single_searches",
+        "test_optimize_defaults_to_the_hybrid_within_its_evaluations",
+        "test_the_gradient_direction_climbs_the_hard_fraction",
+        "test_the_minibatch_gradients_average_to_the_library_full_batch_gradient",
+    },
+    "test_presets.py": {
+        "test_optimize_rig_designs_around_the_given_plant",
+        "test_simulate_a_preset_on_its_rig",
+        "test_the_designer_runs_on_a_preset",
+        "test_the_gradient_search_runs_on_the_full_model",
+    },
     "test_report_view.py": {"test_at_1280_px_the_figures_are_shown_at_their_drawn_size"},
-    "test_rig.py": {"test_batched_plants_equal_one_by_one", "test_numpy_transcription_agrees",
-        "test_numpy_transcription_trajectory_agrees_for_one_second", "test_rig_converges_to_the_continuous_loop",
-        "test_rig_differs_from_ideal_and_verdicts_consistent", "test_rig_measures_params_is_the_nominal_plant",
-        "test_rig_measures_small", "test_rig_trace_follows_the_equations_and_the_numpy_transcription",
-        "test_ts_equal_dt_fine_encoder_matches_ideal_closely"},
-    "test_robust.py": {"test_blended_gradient_matches_finite_differences_with_a_fine_encoder",
-        "test_hard_scores_are_rig_verdicts_per_plant", "test_searches_keep_their_best_iterate_and_history",
-        "test_sensitivity_is_one_parameter_at_a_time"},
-    "test_search.py": {"test_cli_ctrl_c_then_resume_loses_nothing",
-        "test_deterministic_and_resume_equals_uninterrupted"},
-    "test_simulate.py": {"test_fallen_runs_give_finite_mp_and_finite_gradients",
-        "test_gradients_match_central_differences", "test_memory_does_not_grow_with_the_number_of_steps",
-        "test_mp_includes_the_start_and_shapes", "test_rk4_is_fourth_order", "test_trajectories_and_mp_match_dop853",
-        "test_vmap_over_gains_equals_a_loop"},
-    "test_surrogate.py": {"test_fallen_runs_are_finite_with_finite_gradients",
-        "test_gradient_through_the_whole_chain_matches_central_differences", "test_smooth_clip"},
+    "test_rig.py": {
+        "test_batched_plants_equal_one_by_one",
+        "test_numpy_transcription_agrees",
+        "test_numpy_transcription_trajectory_agrees_for_one_second",
+        "test_rig_converges_to_the_continuous_loop",
+        "test_rig_differs_from_ideal_and_verdicts_consistent",
+        "test_rig_measures_params_is_the_nominal_plant",
+        "test_rig_measures_small",
+        "test_rig_trace_follows_the_equations_and_the_numpy_transcription",
+        "test_ts_equal_dt_fine_encoder_matches_ideal_closely",
+    },
+    "test_robust.py": {
+        "test_blended_gradient_matches_finite_differences_with_a_fine_encoder",
+        "test_hard_scores_are_rig_verdicts_per_plant",
+        "test_searches_keep_their_best_iterate_and_history",
+        "test_sensitivity_is_one_parameter_at_a_time",
+    },
+    "test_search.py": {
+        "test_cli_ctrl_c_then_resume_loses_nothing",
+        "test_deterministic_and_resume_equals_uninterrupted",
+    },
+    "test_simulate.py": {
+        "test_fallen_runs_give_finite_mp_and_finite_gradients",
+        "test_gradients_match_central_differences",
+        "test_memory_does_not_grow_with_the_number_of_steps",
+        "test_mp_includes_the_start_and_shapes",
+        "test_rk4_is_fourth_order",
+        "test_trajectories_and_mp_match_dop853",
+        "test_vmap_over_gains_equals_a_loop",
+    },
+    "test_surrogate.py": {
+        "test_fallen_runs_are_finite_with_finite_gradients",
+        "test_gradient_through_the_whole_chain_matches_central_differences",
+        "test_smooth_clip",
+    },
 }
 """Tests marked slow by measurement: setup + call >= 2 s (all parametrizations together) in a cold-cache
-run of the whole suite on the 2-core machine (2026-12-18, ``--durations=0``).  They still run in the
-README command and CI; ``-m "not slow"`` leaves them out of the quick loop."""
+run of the whole suite on the 2-core machine (2026-12-18: ``--durations=0``, and again at 2eea2dd in a
+fresh clone with ``RIPJAX_TEST_TIMES``, which added six).  Names are added, not dropped, when a test
+gets cheaper in the whole suite: it may only be cheap there because an earlier test compiled its
+kernels, and in the quick loop it would be the first (dropping the 2eea2dd run's quick ones took the
+quick loop from 55 to 78 s).  They still run in the README command and CI; ``-m "not slow"`` leaves
+them out of the quick loop."""
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -297,8 +369,9 @@ def pytest_itemcollected(item):
 _TIMES = os.environ.get("RIPJAX_TEST_TIMES")
 """``RIPJAX_TEST_TIMES=FILE``: append ``nodeid<TAB>phase<TAB>wall<TAB>cpu<TAB>worker<TAB>start`` for every
 test, where cpu counts this process and the subprocesses it waited for, worker is the xdist worker (``gw0``,
-...) and start the test's start (Unix time): the last two show how the workers' loads end.  CPU seconds depend far less on the machine's
-load than wall-clock, so the suite's budget can be measured while other work runs (docs/testing.md)."""
+...) and start the test's start (Unix time): the last two show how the workers' loads end.  CPU seconds
+depend far less on the machine's load than wall-clock, so the suite's budget can be measured while other
+work runs (docs/testing.md)."""
 
 
 @pytest.hookimpl(hookwrapper=True)
