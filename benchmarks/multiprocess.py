@@ -63,7 +63,11 @@ def compute(n: int, n_train: int, t_final: float, dtype: str) -> dict:
     K = np.asarray(ripjax.place(A, B, ripjax.C2))
     mp = ripjax.max_pendulum_angle(K, starts(n).astype(dtype), t_final=t_final)
     s = SearchSettings(t_final=t_final, n_train=n_train)
-    X, _ = sharding.shard_batch(np.asarray(sobol_states(n_train, s.region, seed=s.train_seed), dtype))
+    n_dev = jax.device_count()
+    if n_train % n_dev:  # a padding row (a copy of the last) would count twice in the objective's mean
+        raise SystemExit(f"--n-train must be a multiple of the {n_dev} devices of all processes, got {n_train}")
+    X, _ = sharding.shard_batch(np.asarray(sobol_states(n_train, s.region, seed=s.train_seed), dtype),
+                                rows=n_train)  # unpadded: the mean is over exactly the n_train states
     theta = np.asarray(space.poles_to_theta(np.asarray(ripjax.C2), s.box), dtype)
     _, vg = search_objective(s)  # make_value_and_grad, with X as an argument
     grad, (value, hard) = vg(theta, *(np.asarray(v, dtype) for v in s.schedule(0)), X)

@@ -31,7 +31,8 @@ from ripjax.search.problem import sobol_states
 
 pytestmark = pytest.mark.slow  # two processes and a coordinator
 
-N, N_TRAIN, T_FINAL = 64, 64, 0.5  # the wiring horizon of the suite (conftest.WIRING_T)
+N, N_TRAIN, T_FINAL = 64, 16, 0.5  # the wiring horizon of the suite (conftest.WIRING_T); 16 training states:
+# the search derivative of test_search.TINY (same settings and shape), so the one-process reference reuses it
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "multiprocess.py"
 
 
