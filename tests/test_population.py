@@ -131,8 +131,10 @@ def test_hybrid_budget_and_its_checks():
 
 
 def test_optimize_defaults_to_the_hybrid_within_its_evaluations(here, capsys):
-    argv = ["optimize", "--init", "C2", "--evaluations", "33", "--n-train", "16", "--n-validation", "32",
-            "--t-final", str(WIRING_T), "--float32", "--out", "h.json"]
+    # float64 (the command's default) and 16 + 16 states at WIRING_T, as test_search.TINY: the programs this
+    # file and the other search tests compile, not a float32 set of its own
+    argv = ["optimize", "--init", "C2", "--evaluations", "33", "--n-train", "16", "--n-validation", "16",
+            "--t-final", str(WIRING_T), "--out", "h.json"]
     assert run_here(argv) == 0
     out = capsys.readouterr().out
     r = json.loads((here / "h.json").read_text())
