@@ -276,11 +276,10 @@ def rollout(loop: ClosedLoop, x0: jax.Array, n_steps: int | jax.Array, reduction
     Returns ``reduction.finish(carry, x_final)``, and with ``store=True`` also the states after every
     step, shape (n_steps, 4).
     """
-    if not isinstance(n_steps, int):
-        if store:
-            raise ValueError("a stored rollout needs a static n_steps (an int)")
-        return _rollout_traced(loop, x0, n_steps, reduction, freeze_angle, stride)
-    if n_steps % stride:
+    traced = not isinstance(n_steps, int)
+    if traced and store:
+        raise ValueError("a stored rollout needs a static n_steps (an int)")
+    if not traced and n_steps % stride:
         raise ValueError(f"stride {stride} must divide n_steps {n_steps}")
     consts = model_constants(loop.params)  # once, outside the time loop
     x = (x0[0], x0[1], x0[2], x0[3])
@@ -288,7 +287,15 @@ def rollout(loop: ClosedLoop, x0: jax.Array, n_steps: int | jax.Array, reduction
 
     one = scan_step(loop, reduction, consts, freeze_angle, store)
     init = (x, frozen, jnp.asarray(0, jnp.int32), reduction.init(x0))
-    if stride == 1:
+    if traced:  # the chunks in a while loop (the caller makes stride divide n_steps)
+        def chunk_traced(carry):
+            # each chunk's steps in a static scan, even for stride 1: so XLA compiles the step exactly as
+            # in the static path (a bare step in the while loop's body differs from it in the last bits)
+            x, frozen, k, red = repeat(lambda c: one(c, None)[0], carry, stride)
+            return x, frozen, k, (reduction.end_chunk(red) if stride > 1 else red)  # as the static path
+
+        carry = repeat(chunk_traced, init, n_steps // stride)
+    elif stride == 1:
         carry, xs = jax.lax.scan(one, init, None, length=n_steps)
     else:
         def chunk(carry, _):
@@ -302,24 +309,6 @@ def rollout(loop: ClosedLoop, x0: jax.Array, n_steps: int | jax.Array, reduction
     xf, _, _, red = carry
     out = reduction.finish(red, jnp.stack(xf))
     return (out, xs) if store else out
-
-
-def _rollout_traced(loop, x0, n_steps, reduction, freeze_angle, stride):
-    """:func:`rollout` without ``store`` for a traced ``n_steps``: the same steps and reductions, the
-    chunks in a while loop (``n_steps // stride`` of them; the caller makes ``stride`` divide it)."""
-    consts = model_constants(loop.params)
-    frozen = jnp.abs(x0[1]) >= freeze_angle
-    one = scan_step(loop, reduction, consts, freeze_angle, False)
-    init = ((x0[0], x0[1], x0[2], x0[3]), frozen, jnp.asarray(0, jnp.int32), reduction.init(x0))
-
-    def chunk(carry):
-        # the steps of a chunk in a static scan, even for stride 1: so XLA compiles the step exactly as
-        # in the static path (a bare step in the while loop's body differs from it in the last bits)
-        x, frozen, k, red = repeat(lambda c: one(c, None)[0], carry, stride)
-        return x, frozen, k, (reduction.end_chunk(red) if stride > 1 else red)  # as the static path
-
-    xf, _, _, red = repeat(chunk, init, n_steps // stride)
-    return reduction.finish(red, jnp.stack(xf))
 
 
 class Outcome(NamedTuple):
