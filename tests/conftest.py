@@ -9,8 +9,10 @@ process, are the subject (:func:`run_here`); the paper's reproduction is compute
 (:func:`reproduction`; the files that use it share an xdist group, so once per run).
 """
 
+import collections
 import contextlib
 import io
+import json
 import os
 from pathlib import Path
 from typing import NamedTuple
@@ -168,36 +170,37 @@ def pytest_sessionfinish(session):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-# ---------------------------------------------------------------- which files stay in one worker
+# ---------------------------------------------------------------- which worker runs what
 
-KEEP_TOGETHER = {
-    # files whose module-scoped fixtures are expensive (a server, a browser, a subprocess, a computed
-    # report or sweep): under --dist loadgroup their tests would otherwise be spread over both workers,
-    # and each worker would build the fixture again
-    "test_animate.py", "test_checkpoint.py", "test_cli.py", "test_design.py", "test_design_browser.py",
-    "test_design_server.py", "test_docs_site.py", "test_experiments.py", "test_imports.py", "test_plots.py",
-    "test_precision.py", "test_report.py", "test_robust.py", "test_sharding.py", "test_export.py",
-}
+FILE_SECONDS = json.loads((Path(__file__).parent / "file_seconds.json").read_text())
+"""Each test file's measured wall seconds in the whole suite (``tests/file_seconds.json``; refresh it with
+``python tests/file_seconds.py TIMES`` from a ``RIPJAX_TEST_TIMES`` run).  It only orders the work: a file
+missing from it (a new one) counts one second per test, and a stale number costs balance, never a result."""
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """Mark the tests of :data:`KEEP_TOGETHER` with an ``xdist_group`` of their file (before xdist reads
-    the marks); every other test is handed to whichever worker is free.
+    """One xdist unit per test file, the most expensive first (pytest-xdist ``--dist loadgroup`` with
+    ``--no-loadscope-reorder``, in ``pyproject.toml``).
 
-    The files of :data:`KEEP_TOGETHER` come first (each is handed to one worker as a whole), then the
-    other files by their number of slow tests; each file's tests stay together and in order, so its module
-    fixtures are built once.  xdist hands the tests out in this order, so the two workers end on quick
-    single tests, instead of one of them idling while the other runs a large file at the end."""
+    A file's tests then run in one worker, in order: its module fixtures (a server, a browser, a computed
+    report) are built once, and a kernel that several of its tests use is compiled once (handed out one
+    test at a time, a file's tests alternated between the two workers and both compiled its kernels: the
+    same 897 tests took 601 worker-seconds so, 564 as files).  Largest first, the workers end on small
+    files and finish together.  Files that share a computed result share a unit (an explicit
+    ``xdist_group`` mark: the reproduction's two files)."""
     for item in items:
-        name = item.path.name
-        if name in KEEP_TOGETHER and item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group(name.removesuffix(".py")))
-    import collections
-
-    weight = collections.Counter(item.path for item in items if item.get_closest_marker("slow"))
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.path.name.removesuffix(".py")))
+    group = {item: item.get_closest_marker("xdist_group").args[0] for item in items}
+    cost = collections.Counter()
+    for path in dict.fromkeys(item.path for item in items):
+        cost[path] = FILE_SECONDS.get(path.name, sum(1.0 for item in items if item.path == path))
+    unit_cost = collections.Counter()
+    for path in cost:
+        unit_cost[next(group[item] for item in items if item.path == path)] += cost[path]
     first = {path: k for k, path in enumerate(dict.fromkeys(item.path for item in items))}
-    items.sort(key=lambda item: (item.path.name not in KEEP_TOGETHER, -weight[item.path], first[item.path]))
+    items.sort(key=lambda item: (-unit_cost[group[item]], group[item], first[item.path]))
 
 
 # ---------------------------------------------------------------- the quick loop: pytest -m "not slow"
