@@ -24,13 +24,13 @@ def test_every_file_is_one_unit_and_the_expensive_units_come_first(request):
     for g in runs:
         assert g not in seen, f"unit {g} is split in the collection order"
         seen.add(g)
-    # a unit is one file, except the reproduction's two files
-    files = {}
+    # a file's tests are all in one unit (its own, or a group its pytestmark names: the reproduction's)
+    files, unit_of = {}, {}
     for item, g in zip(items, groups, strict=True):
         files.setdefault(g, set()).add(item.path.name)
-    assert files.get("reproduction", {"test_paper.py", "test_cli_reproduce.py"}) <= {"test_paper.py",
-                                                                                     "test_cli_reproduce.py"}
-    assert all(len(names) == 1 for g, names in files.items() if g != "reproduction")
+        assert unit_of.setdefault(item.path.name, g) == g, f"{item.path.name} is in two units"
+    for g, names in files.items():  # a file's own unit is named after it; a shared one by its mark
+        assert names == {g + ".py"} if g + ".py" in names else len(names) >= 1
     # in non-increasing order of their measured seconds (a file not in the table: one second per test)
     def seconds(names):
         return sum(conftest.FILE_SECONDS.get(n, sum(1.0 for it in items if it.path.name == n)) for n in names)
