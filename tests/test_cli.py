@@ -205,8 +205,10 @@ def test_second_writer_is_refused_and_sigkill_keeps_the_old_folder(sweep1, tmp_p
                        "--quiet", point="output-tmp", cwd=tmp_path)
     try:
         assert (tmp_path / f"s.tmp-{first.pid}").is_dir()
-        second = run("sweep", "--poles", "C2", "--points", "5", "--t-final", "0.5", "--out", "s", "--force",
-                     cwd=tmp_path)
+        # the second writer in this process (issue 18): the lock is the first process's, the refusal the same
+        # code path; only the holder must be another process
+        second = run_captured(["sweep", "--poles", "C2", "--points", "5", "--t-final", "0.5", "--out", "s",
+                               "--force"], cwd=tmp_path)
         assert second.returncode == 2
         one_line(second.stderr, "sweep", f"another ripjax command is writing to s (lock s.lock held by pid {first.pid})"
                  )

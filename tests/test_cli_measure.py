@@ -72,7 +72,9 @@ def test_optimize_with_a_pole_string_init_and_a_params_file(tmp_path):
 
 def test_optimized_sets_are_found_outside_the_checkout(tmp_path):
     """The optimised sets ship with the package: optimized:caught works from any folder."""
-    res = cli("measure", "--poles", "optimized:caught", "--n-validation", "16", "--reach-resolution", "0.5",
+    # the states and reach grid of test_measure_writes_what_the_library_measures: one padded batch, its
+    # compiled verdicts (issue 18)
+    res = cli("measure", "--poles", "optimized:caught", "--n-validation", "64", "--reach-resolution", "0.05",
               "--t-final", "0.5", "--out", tmp_path / "m", "--quiet", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     data = json.loads((tmp_path / "m" / "measures.json").read_text())

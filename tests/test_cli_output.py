@@ -193,8 +193,10 @@ def here(tmp_path, monkeypatch):
 
 def test_a_full_disk_leaves_nothing_and_names_the_file(here, capsys):
     with tmpfs(here / "small", "size=200k") as small:
-        argv = ["simulate", "--poles", "C2", "--poles", "C1", "--x0", "0,0.3,0,0", "--x0", "0,0.5,0,0",
-                "--t-final", "2", "--out", "small/s", "--quiet"]
+        # one start at the suite's fall horizon (test_first_day's compiled loop, issue 18): each 2001-row
+        # trajectory file is over 200 kB by itself
+        argv = ["simulate", "--poles", "C2", "--poles", "C1", "--x0", "0,0.7,0,0", "--t-final", "2", "--out",
+                "small/s", "--quiet"]
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("ripjax simulate: error: cannot write small/s/trajectory_")

@@ -124,10 +124,11 @@ def test_the_summary_names_the_chosen_step_and_its_score():
 def test_a_gain_on_the_command_line_runs_as_given(here, capsys, gains):
     import json
 
-    from conftest import run_here
+    from conftest import T_FALL, run_here
 
     K = ",".join(repr(float(k)) for k in gains["C2"])
-    assert run_here(["simulate", "--gain", K, "--poles", "C2", "--x0", "0,0.5,0,0", "--t-final", "0.5",
+    # at the fall test's horizon and start count: its compiled loop (issue 18)
+    assert run_here(["simulate", "--gain", K, "--poles", "C2", "--x0", "0,0.5,0,0", "--t-final", T_FALL,
                      "--out", "g"]) == 0
     out = capsys.readouterr().out.splitlines()
     c2 = next(line for line in out if line.startswith("C2 from"))

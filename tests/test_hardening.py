@@ -13,7 +13,7 @@ import time
 import jax
 import numpy as np
 import pytest
-from conftest import run_here
+from conftest import WIRING_T, run_here
 
 import ripjax
 import ripjax.cli.output as output
@@ -43,7 +43,7 @@ def ripjax_output(folder, *extra):
     return folder
 
 
-SIM = ["simulate", "--poles", "C2", "--t-final", "0.05", "--quiet"]
+SIM = ["simulate", "--poles", "C2", "--t-final", WIRING_T, "--quiet"]  # the suite's wiring horizon (issue 18)
 
 
 # ---------------------------------------------------------------- 1. --force never replaces home, cwd, the checkout
@@ -201,7 +201,7 @@ def test_3_a_near_real_pole_is_real_everywhere(lin, here, capsys):
     with pytest.raises(InputError, match="conjugate pairs"):
         check_pole_set([-1 + 1e-6j, -2, -3, -4])
     # the CLI: the same set, labelled as real poles
-    assert run_here(["simulate", "--poles", NEAR_REAL, "--t-final", "0.05", "--quiet", "--out", "o"]) == 0
+    assert run_here(["simulate", "--poles", NEAR_REAL, "--t-final", WIRING_T, "--quiet", "--out", "o"]) == 0
     rec = json.loads((here / "o" / "run.json").read_text())
     assert rec["controllers"][0]["poles"] == "-1.0,-2.0,-3.0,-4.0"
 
