@@ -24,6 +24,14 @@ jax.config.update("jax_enable_x64", True)
 _CACHE = os.environ.get("RIPJAX_TEST_CACHE_DIR") or str(Path(__file__).resolve().parent.parent / ".pytest_cache"
                                                          / "jax-cache")
 os.environ["RIPJAX_CACHE_DIR"] = _CACHE  # inherited by every subprocess and read by in-process CLI runs
+# the entry points' XLA option (ripjax.sharding.MULTI_OUTPUT_FUSION_FLAG, what every `ripjax` command and the
+# designer run under) here too, and one CPU device in the `ripjax` children (RIPJAX_CPU_DEVICES) as in this
+# process: a child then compiles the programs the workers compiled, and reads them from the shared cache
+from ripjax.sharding import MULTI_OUTPUT_FUSION_FLAG  # noqa: E402  (imports JAX's Python side, starts nothing)
+
+if "xla_backend_extra_options" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + MULTI_OUTPUT_FUSION_FLAG).strip()
+os.environ.setdefault("RIPJAX_CPU_DEVICES", "1")
 jax.config.update("jax_compilation_cache_dir", _CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
 # start JAX's backends now, with one CPU device: an in-process CLI run (an entry point) would otherwise ask

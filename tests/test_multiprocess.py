@@ -13,8 +13,9 @@ Compared (float64):
   process with two devices (the same partial sums) they agree bit for bit; the benchmark checks that
   (``python benchmarks/multiprocess.py launch``, ``run.py``'s "several processes" table).
 
-The processes run on JAX's default XLA flags, like this test process, so that even the fallen
-(chaotic) loops agree bit for bit; the benchmark's timing runs use the entry point's flags.
+The processes run under the entry point's XLA option (``ripjax.sharding.MULTI_OUTPUT_FUSION_FLAG``: the
+script adds it), which conftest sets for this test process too, so that even the fallen (chaotic) loops
+agree bit for bit.
 """
 
 import importlib.util
@@ -60,8 +61,9 @@ def one_process_reference(mp_script):
 
 def test_two_processes_match_one_process():
     mp_script = load_script()
-    # jax_defaults: the same XLA flags as this test process, so that even fallen (chaotic) loops match bitwise
-    kw = dict(n=N, n_train=N_TRAIN, t_final=T_FINAL, dtype="float64", timeout=100.0, jax_defaults=True)
+    # the script's XLA flags are the entry point's, which this test process has too (conftest): even fallen
+    # (chaotic) loops match bitwise
+    kw = dict(n=N, n_train=N_TRAIN, t_final=T_FINAL, dtype="float64", timeout=100.0)
     two = mp_script.launch(2, 1, **kw)  # 2 processes x 1 CPU device, batch sharded across both
     assert (two["process_count"], two["device_count"], two["x64"]) == (2, 2, True), two
     assert "'batch'" in two["X_sharding"], two["X_sharding"]

@@ -261,6 +261,9 @@ def _run(args) -> int:
     sys.unraisablehook = _resend_if_dropped(previous_hook)
     try:
         if args.configure:
+            from .entry import cpu_devices
+
+            cpu_devices()  # a bad $RIPJAX_CPU_DEVICES is refused before any work, in one line
             configure_on_first_import(args)
         check_before_jax(args)
         return int(args.func(args) or 0)

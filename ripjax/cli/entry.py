@@ -9,9 +9,10 @@ from pathlib import Path
 
 import jax
 
+from ..errors import InputError
 from ..sharding import use_all_cpu_cores
 
-__all__ = ["compile_cache_dir", "configure_entry_point"]
+__all__ = ["compile_cache_dir", "configure_entry_point", "cpu_devices"]
 
 
 def compile_cache_dir() -> Path | None:
@@ -24,13 +25,34 @@ def compile_cache_dir() -> Path | None:
     return Path(base) / "ripjax" / "jax"
 
 
+def cpu_devices() -> int | None:
+    """How many JAX CPU devices the entry points make: ``$RIPJAX_CPU_DEVICES`` (a positive whole number:
+    ``1`` keeps the process on one device, as a Python session that never calls
+    :func:`~ripjax.sharding.use_all_cpu_cores` is), else ``None``: one per core.
+
+    Raises:
+        InputError: the variable is set to anything but a positive whole number.
+    """
+    env = os.environ.get("RIPJAX_CPU_DEVICES")
+    if env is None or not env.strip():
+        return None
+    try:
+        n = int(env.strip())
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise InputError(f"RIPJAX_CPU_DEVICES must be a positive whole number of CPU devices, got {env[:40]!r}")
+    return n
+
+
 def configure_entry_point(*, float64: bool) -> None:
     """For entry points (the ``ripjax`` command, the designer), never the library: one CPU device per core
-    (:func:`ripjax.sharding.use_all_cpu_cores`; kept as it is if JAX is already running in this process),
+    (:func:`ripjax.sharding.use_all_cpu_cores`; :func:`cpu_devices` of them if ``$RIPJAX_CPU_DEVICES`` is
+    set; kept as they are if JAX is already running in this process),
     the precision, and the persistent compilation cache of :func:`compile_cache_dir` (about 13 % of a short
     run's time, docs/cli.md).  Changes JAX's global configuration, on purpose."""
     try:
-        use_all_cpu_cores()
+        use_all_cpu_cores(cpu_devices())
     except RuntimeError:  # JAX already running (called in-process): keep its devices
         pass
     jax.config.update("jax_enable_x64", bool(float64))
