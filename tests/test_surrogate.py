@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import T_FALL
+from conftest import T_FALL, WIRING_T
 
 import ripjax
 from ripjax.closed_loop import make_loop
@@ -31,7 +31,8 @@ def test_soft_mp_bounds(gains):
     n_chunks, _ = chunking(5000)
     bound = math.sqrt(CFG.eps) + math.log(n_chunks + 1) / CFG.beta
     for x0 in ([0.3, 0.0, 0.0, 0.0], [0.0, 0.5, 0.0, 0.0], [0.2, -0.3, 1.0, 2.0]):
-        S, mp, _ = _soft(gains["C2"], x0)
+        # an array, as test_fallen_runs' start: one compiled program (a list is four scalar arguments)
+        S, mp, _ = _soft(gains["C2"], jnp.asarray(x0))
         true = float(ripjax.max_pendulum_angle(gains["C2"], x0))
         assert float(mp) == pytest.approx(true, abs=1e-9)
         assert true - 1e-9 <= float(S) <= true + bound
@@ -51,17 +52,19 @@ def test_fallen_runs_are_finite_with_finite_gradients(gains):
 
 
 def test_smooth_clip():
-    u = jnp.linspace(-30.0, 30.0, 601)
-    # the width is an argument: one compiled slope for the three widths (a closed-over width compiled each)
+    u = np.linspace(-30.0, 30.0, 601)
+    # jitted, the widths as arguments (one compiled program for the three widths and the infinite limit, and
+    # one for the slope) and the checks in NumPy: eagerly every op compiled a program of its own (issue 18)
+    clip = jax.jit(smooth_clip)
     slopes = jax.jit(jax.vmap(jax.grad(smooth_clip), in_axes=(0, None, None)))
     for w in (1.0, 0.1, 0.01):
-        y = smooth_clip(u, 10.0, w)
-        assert float(jnp.max(jnp.abs(y - jnp.clip(u, -10.0, 10.0)))) <= w * math.log(2) + 1e-6
-        assert bool(jnp.all(jnp.diff(y) >= -1e-12))  # monotone
-        near = jnp.linspace(-10.0 - 5 * w, 10.0 + 5 * w, 101)  # a non-zero slope through the corners
-        slope = slopes(near, 10.0, w)
-        assert bool(jnp.all(slope > 1e-3))
-    np.testing.assert_array_equal(np.asarray(smooth_clip(u, jnp.inf, 0.5)), np.asarray(u))
+        y = np.asarray(clip(u, 10.0, w))
+        assert np.max(np.abs(y - np.clip(u, -10.0, 10.0))) <= w * math.log(2) + 1e-6
+        assert np.all(np.diff(y) >= -1e-12)  # monotone
+        near = np.linspace(-10.0 - 5 * w, 10.0 + 5 * w, 101)  # a non-zero slope through the corners
+        slope = np.asarray(slopes(near, 10.0, w))
+        assert np.all(slope > 1e-3)
+    np.testing.assert_array_equal(np.asarray(clip(u, np.inf, 0.5)), u)
 
 
 def test_hard_fraction_matches_the_paper_loop(gains):
@@ -74,16 +77,18 @@ def test_hard_fraction_matches_the_paper_loop(gains):
     assert 0.0 < float(sur) < 1.0
 
 
-@pytest.mark.parametrize("objective,where,u_max", [
-    *[("caught", w, u) for w in ("C1", "C2", "random") for u in (None, 10.0)],
-    ("held", "random", 10.0),
+@pytest.mark.parametrize("objective,where,u_max,t_final", [
+    *[("caught", w, 10.0, T_FALL) for w in ("C1", "C2", "random")],
+    *[("held", w, None, WIRING_T) for w in ("C1", "C2", "random")],
 ])
-def test_gradient_through_the_whole_chain_matches_central_differences(objective, where, u_max):
+def test_gradient_through_the_whole_chain_matches_central_differences(objective, where, u_max, t_final):
     """theta -> poles -> K -> rollouts -> surrogate, forward mode against central differences (float64).
 
-    Each (objective, saturation) pair compiles its own gradient kernel (~7 CPU-s): the saturations are
-    covered under the caught objective, the held indicator with the smoothed clip (issue 18)."""
-    settings = SearchSettings(init="C2", u_max=u_max, n_train=16, t_final=T_FALL, objective=objective,
+    Each (objective, saturation, horizon) compiles its own gradient kernel (~7 CPU-s), so the two cover
+    each part once at the three points: the caught indicator with the smoothed clip over T_FALL (a
+    catch takes time), the held indicator without a limit over WIRING_T (some starts fall), which is
+    test_population's full-batch reference kernel (the same settings and 16 states; issue 18)."""
+    settings = SearchSettings(init="C2", u_max=u_max, n_train=16, t_final=t_final, objective=objective,
                               grad_clip_quantile=None)  # the exact gradient of the surrogate
     X = jnp.asarray(sobol_states(16, settings.region, seed=5))
     vg = make_value_and_grad(settings, X)
