@@ -45,10 +45,13 @@ def test_a_population_equals_independent_single_searches(problem, vg):
     starts = member_starts(initial_theta("C2", 0), cfg)
     assert np.allclose(starts[0], initial_theta("C2", 0)) and not np.allclose(starts[1], starts[0])
     pop = run_members(problem, starts, cfg, 3, vg=vg)
-    singles = [run_members(problem, starts[i:i + 1], cfg, 3, ids=[i], vg=vg) for i in range(2)]
+    # member i's search on its own: its start and its minibatch stream (id i) twice, without the other member
+    # (two rows: the population's compiled kernel and optimiser ops; one row compiled a set of its own, issue 18)
+    singles = [run_members(problem, starts[[i, i]], cfg, 3, ids=[i, i], vg=vg) for i in range(2)]
     for i, one in enumerate(singles):
-        assert np.allclose(pop["thetas"][i], one["thetas"][0], atol=1e-5)
-        assert np.allclose(pop["scores"][i], one["scores"][0])
+        for row in range(2):
+            assert np.allclose(pop["thetas"][i], one["thetas"][row], atol=1e-5)
+            assert np.allclose(pop["scores"][i], one["scores"][row])
     assert not np.allclose(pop["thetas"][0], starts[0])  # the steps moved
     best = max(singles, key=lambda r: r["best"]["train_hard"])["best"]
     assert pop["best"]["train_hard"] == best["train_hard"]
