@@ -12,10 +12,11 @@ import sys
 import jax
 import numpy as np
 import pytest
+from conftest import WIRING_T
 
 import ripjax
 
-T_FINAL = 1.0
+T_FINAL = WIRING_T  # the suite's wiring horizon: the one-device reference reuses its compiled programs
 SIZES = (7, 8, 1, 13, 40)  # padded with copies of the last row to 16 rows per device (sharding.ALIGN), 40 to
 # 32 per device (the next size, 2 x ALIGN), and trimmed
 
@@ -23,7 +24,7 @@ SIZES = (7, 8, 1, 13, 40)  # padded with copies of the last row to 16 rows per d
 def starts(n):
     x0 = np.zeros((n, 4))
     x0[:, 1] = np.linspace(-1.0, 1.0, n) if n > 1 else 0.4
-    x0[:, 3] = 3.0 * x0[:, 1]  # some of these fall within 1 s under C2
+    x0[:, 3] = 3.0 * x0[:, 1]  # 8 of the 40 fall within 0.5 s under C2
     return x0
 
 
