@@ -26,3 +26,13 @@ def test_a_bad_cpu_device_count_is_refused_in_one_line(monkeypatch, here, value)
     assert ran.stderr.strip().splitlines() == [
         f"ripjax sweep: error: RIPJAX_CPU_DEVICES must be a positive whole number of CPU devices, got {value!r}"]
     assert not (here / "o").exists()  # refused before any work
+
+
+def test_the_designer_refuses_a_bad_cpu_device_count_in_one_line(monkeypatch, capsys):
+    pytest.importorskip("bokeh")
+    from ripjax.design import main
+
+    monkeypatch.setenv("RIPJAX_CPU_DEVICES", "none")
+    assert main(["--no-browser", "--port", "0"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "ripjax design: error: RIPJAX_CPU_DEVICES must be a positive whole number of CPU devices, got 'none'"]

@@ -201,7 +201,11 @@ def run(args: argparse.Namespace) -> int:
     except ImportError:
         print(INSTALL_HINT, file=sys.stderr)
         return 2
-    _configure_jax(getattr(args, "float64", False))
+    try:
+        _configure_jax(getattr(args, "float64", False))
+    except ValueError as exc:  # InputError is a ValueError: a bad $RIPJAX_CPU_DEVICES
+        print(f"ripjax design: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
     params = None
     if getattr(args, "params", None):
         import ripjax
