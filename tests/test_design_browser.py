@@ -1,8 +1,10 @@
 """End-to-end tests of ``ripjax design`` in a real browser: headless Chromium driven by Playwright.
 
-The server runs in a subprocess in float64 on a 21 x 21 grid with 256 Sobol starts; every number the
-page shows is compared with the library's own computation for the same poles (in this process, also
-float64).  Screenshots go to ``$RIPJAX_DESIGN_SCREENSHOTS`` (default: pytest's temporary folder).
+The server runs in a subprocess in float64 on a 21 x 21 grid with 256 Sobol starts
+(:data:`ripjax.design.testing.SHARED_ARGS`: the one server of this file and ``test_design_server.py``,
+which run in one xdist worker, one after the other); every number the page shows is compared with the
+library's own computation for the same poles (in this process, also float64).  Screenshots go to
+``$RIPJAX_DESIGN_SCREENSHOTS`` (default: pytest's temporary folder).
 """
 
 from __future__ import annotations
@@ -21,7 +23,13 @@ pytest.importorskip("bokeh", reason='needs the design extra: pip install ".[desi
 sync_api = pytest.importorskip("playwright.sync_api", reason="needs the playwright Python package")
 
 import ripjax  # noqa: E402
-from ripjax.design.testing import DesignServer, reference, reference_response  # noqa: E402
+from ripjax.design.testing import (  # noqa: E402
+    SHARED_ARGS,
+    reference,
+    reference_response,
+    release_shared_server,
+    shared_server,
+)
 
 
 def _chromium():
@@ -33,7 +41,7 @@ def _chromium():
 
 
 CHROMIUM = _chromium()
-pytestmark = [pytest.mark.slow,
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("design"),  # the server of test_design_server.py too
               pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install -y chromium)")]
 
 GRID, SOBOL = 21, 256
@@ -63,10 +71,11 @@ def shots(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def server():
-    srv = DesignServer("--grid", str(GRID), "--sobol", str(SOBOL), "--float64")
+def server(request):
+    assert SHARED_ARGS == ("--grid", str(GRID), "--sobol", str(SOBOL), "--float64")
+    srv = shared_server(*SHARED_ARGS)
     yield srv
-    srv.stop()
+    release_shared_server(request, *SHARED_ARGS)
 
 
 @pytest.fixture(scope="module")

@@ -1,10 +1,14 @@
 """``ripjax design`` as a server: malformed requests, a port in use, bad command lines, a missing extra.
 
-The server (a subprocess, float32 as users run it) must answer every bad request with a clear message
-and keep serving; nothing here needs a browser.  The command-line refusals (bad options, a port in use)
-run ``python -m ripjax.design``'s :func:`ripjax.design.main` in this process: the message and the exit
-code are the subject, not the process (issue 18); a refusal that failed to happen would start a server,
-which these tests forbid (:func:`refused`).
+The server (a subprocess) must answer every bad request with a clear message and keep serving; nothing
+here needs a browser.  It is the one server of this file and ``test_design_browser.py`` (one xdist group:
+one worker runs both files, one after the other, and the server starts once; issue 18), in float64 for
+the browser's comparisons with this process's library; that ``ripjax design`` computes in float32 unless
+given ``--float64`` is checked at the entry point (:func:`test_the_server_computes_in_float32_unless_asked`).
+The command-line refusals (bad options, a port in use) run ``python -m ripjax.design``'s
+:func:`ripjax.design.main` in this process: the message and the exit code are the subject, not the
+process (issue 18); a refusal that failed to happen would start a server, which these tests forbid
+(:func:`refused`).
 """
 
 from __future__ import annotations
@@ -20,16 +24,17 @@ import jax
 import pytest
 
 pytest.importorskip("bokeh", reason='needs the design extra: pip install ".[design]"')
-pytestmark = pytest.mark.slow  # a real server process
+pytestmark = [pytest.mark.slow,  # a real server process
+              pytest.mark.xdist_group("design")]  # the server of test_design_browser.py
 
-from ripjax.design.testing import DesignServer  # noqa: E402
+from ripjax.design.testing import SHARED_ARGS, release_shared_server, shared_server  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def server():
-    srv = DesignServer("--grid", "21", "--sobol", "256")
+def server(request):
+    srv = shared_server(*SHARED_ARGS)  # --grid 21 --sobol 256 --float64
     yield srv
-    srv.stop()
+    release_shared_server(request, *SHARED_ARGS)
 
 
 def _get(url, timeout=60):
@@ -171,3 +176,29 @@ def test_bad_command_lines_fail_fast_with_one_line(refused, args, message):
     assert code == 2
     assert message in err
     assert "serving" not in out
+
+
+@pytest.mark.parametrize("flag, x64", [([], False), (["--float64"], True)])
+def test_the_server_computes_in_float32_unless_asked(monkeypatch, flag, x64):
+    """``ripjax design`` configures JAX as an entry point before it serves: float32 by default (as users run
+    it), float64 with ``--float64``.  The precision is read where the server would start (the shared
+    server of these tests runs in float64); JAX's settings are put back afterwards."""
+    import ripjax.design as design
+
+    seen = {}
+
+    def serve(poles, **kwargs):
+        seen.update(x64=bool(jax.config.jax_enable_x64), float_dtype=str(jax.numpy.zeros(()).dtype), **kwargs)
+        return 0
+
+    monkeypatch.setattr(design, "serve", serve)
+    saved = {k: getattr(jax.config, k) for k in _JAX}
+    try:
+        code = design.main(["--no-browser", "--port", "0", "--grid", "21", "--sobol", "256", *flag])
+    finally:
+        for k, v in saved.items():
+            if getattr(jax.config, k) != v:
+                jax.config.update(k, v)
+    assert code == 0
+    assert seen["x64"] is x64 and seen["float_dtype"] == ("float64" if x64 else "float32")
+    assert (seen["grid"], seen["n_sobol"], seen["port"], seen["open_browser"]) == (21, 256, 0, False)

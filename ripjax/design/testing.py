@@ -1,9 +1,11 @@
-"""For the tests and the benchmark of ``ripjax design``: a server in a subprocess, and what the page should
-show computed from the library alone (independent of :mod:`ripjax.design.engine`: the grid, the verdicts
-and the reaches are rebuilt here from the library's own functions)."""
+"""For the tests and the benchmark of ``ripjax design``: a server in a subprocess (one per process for the
+test files that check the same server: :func:`shared_server`), and what the page should show computed
+from the library alone (independent of :mod:`ripjax.design.engine`: the grid, the verdicts and the reaches
+are rebuilt here from the library's own functions)."""
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
 import queue
@@ -84,6 +86,45 @@ class DesignServer:
                 self.proc.wait()
 
 
+SHARED_ARGS = ("--grid", "21", "--sobol", "256", "--float64")
+"""The one server of the browser and server tests (``tests/test_design_browser.py``, ``test_design_server.py``,
+one xdist group): float64, as the page's numbers are compared with this process's float64 library, on a
+21 x 21 grid with 256 Sobol starts."""
+
+_SHARED: dict[tuple, DesignServer] = {}
+
+
+def shared_server(*args: str) -> DesignServer:
+    """One running :class:`DesignServer` per argument list for the whole process, started on first use (again
+    if it died).  Test files that check the same server share it instead of each paying a server's start
+    and warm-up (issue 18); :func:`release_shared_server` stops it after the last test that needs it."""
+    srv = _SHARED.get(args)
+    if srv is None or not srv.alive():
+        srv = _SHARED[args] = DesignServer(*args)
+    return srv
+
+
+def release_shared_server(request, *args: str, fixture: str = "server") -> None:
+    """At a module fixture's teardown: stop the shared server of ``args`` unless a later test of this session
+    (``request.session.items``, in their run order) in another module uses ``fixture``.  Stopped here, in a
+    test's teardown, its CPU seconds are counted with that test (``RIPJAX_TEST_TIMES``)."""
+    items = request.session.items
+    mine = [k for k, item in enumerate(items) if item.module is request.module]
+    later = items[max(mine) + 1:] if mine else []
+    if any(fixture in getattr(item, "fixturenames", ()) for item in later):
+        return
+    srv = _SHARED.pop(args, None)
+    if srv is not None:
+        srv.stop()
+
+
+@atexit.register
+def _stop_shared_servers() -> None:  # a session that ended early: no server outlives this process
+    for srv in list(_SHARED.values()):
+        srv.stop()
+    _SHARED.clear()
+
+
 _LIN = {}
 
 
@@ -107,16 +148,14 @@ def reference(poles: ArrayLike, *, plane: str = "x1x2", n: int = 21, n_sobol: in
     for jj, y in enumerate(ys):
         for ii, x in enumerate(xs):
             X[jj * n + ii, i], X[jj * n + ii, j] = x, y
-    mp, xf = mp_and_final_state(K, X, u_max=u_max)
-    mp, xf = np.asarray(mp), np.asarray(xf)
-    held = mp < math.pi
-    caught = held & np.all(np.abs(xf) <= SETTLE, axis=1)
-    classes = np.where(caught, 2, np.where(held, 1, 0)).reshape(n, n)
     S = cp.sobol_states(n_sobol, region, seed=0)
-    mp_s, xf_s = mp_and_final_state(K, S, u_max=u_max)
-    mp_s, xf_s = np.asarray(mp_s), np.asarray(xf_s)
-    held_s = mp_s < math.pi
-    caught_s = held_s & np.all(np.abs(xf_s) <= SETTLE, axis=1)
+    # the grid and the Sobol starts in one batch: one compiled program (one batch bucket), not two
+    mp_all, xf_all = mp_and_final_state(K, np.concatenate([X, S]), u_max=u_max)
+    held_all = np.asarray(mp_all) < math.pi
+    caught_all = held_all & np.all(np.abs(np.asarray(xf_all)) <= SETTLE, axis=1)
+    g = n * n
+    held, caught, held_s, caught_s = held_all[:g], caught_all[:g], held_all[g:], caught_all[g:]
+    classes = np.where(caught, 2, np.where(held, 1, 0)).reshape(n, n)
     return {
         "K": K,
         "classes": classes,
