@@ -41,8 +41,9 @@ def test_energy_is_conserved_without_friction_and_input(x64, model):
     assert np.abs(traj.x[:, 1]).max() > np.pi  # it swung through large angles
     scale = 0.5 * furuta_constants(p).c * x0[2] ** 2 + furuta_constants(p).mgL  # a typical energy
     assert np.abs(e - e[0]).max() / scale < 1e-8
-    # and the energy is not a constant of some other motion: the paper's model does not conserve it
-    paper = ripjax.simulate(np.zeros(4), x0, params=PAPER_PARAMS.replace(Be=0.0), t_final=2.0, dt=1e-4)
+    # and the energy is not a constant of some other motion: the paper's model does not conserve it (the
+    # same steps as above, so the energy's and the trajectory's eager ops run on shapes already compiled)
+    paper = ripjax.simulate(np.zeros(4), x0, params=PAPER_PARAMS.replace(Be=0.0), t_final=10.0, dt=2.5e-4)
     e_paper = np.asarray(energy(jnp.asarray(paper.x), p))
     assert np.abs(e_paper - e_paper[0]).max() / scale > 1e-3
 
@@ -79,8 +80,8 @@ def test_independent_numpy_transcription_agrees_on_states_and_trajectories(x64, 
                                atol=1e-11)
     K = _K(p.replace(u_deadband=0.0))  # at u = 0 the dead-band has no slope: place on the plant without it
     X0 = np.array([[0.0, 0.4, 0.0, 0.0], [1.0, -0.3, 2.0, 1.0], [-0.5, 0.2, -1.0, 3.0]])
-    traj = ripjax.simulate(K, X0, params=p, t_final=2.0, u_max=10.0)
-    ref = numpy_rk4_outcomes(K, X0, p, u_max=10.0, t_final=2.0, exact_sign=False)
+    traj = ripjax.simulate(K, X0, params=p, t_final=T_FALL, u_max=10.0)
+    ref = numpy_rk4_outcomes(K, X0, p, u_max=10.0, t_final=T_FALL, exact_sign=False)
     np.testing.assert_allclose(traj.x[:, -1], ref["x_final"], rtol=1e-9, atol=1e-9)
 
 
