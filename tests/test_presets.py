@@ -153,7 +153,8 @@ def test_the_gradient_search_runs_on_the_full_model(here, tmp_path):
     f = tmp_path / "full.toml"
     f.write_text('model = "furuta"\n' + "\n".join(f"{k} = {v}" for k, v in PAPER_PARAMS.to_dict().items()) + "\n")
     argv = ["optimize", "--params", str(f), "--steps", "2", "--n-train", "16", "--n-validation", "16",
-            "--t-final", "0.5", "--out", "g.json", "--quiet"]
+            "--t-final", "0.5", "--u-max", "10", "--out", "g.json", "--quiet"]  # the rig's 10 V: the verdicts
+    # kernel (full model, 16 rows, clipped) of the rig optimize above and the designer below
     assert run_here(argv) == 0
     res = json.loads((here / "g.json").read_text())
     assert res["settings"]["params"]["model"] == "furuta"
@@ -164,16 +165,17 @@ def test_the_gradient_search_runs_on_the_full_model(here, tmp_path):
 
 def test_the_designer_runs_on_a_preset():
     """The designer's engine on the QUBE-Servo 2 preset (the full model): its response and verdicts are the
-    library's on that plant, with K placed on that plant's linearisation.  Over 2 s (the second start
-    falls at 1.2 s, the first settles; the verdicts kernel of the full-model optimize above, 16 rows, 2 s)."""
+    library's on that plant, with K placed on that plant's linearisation.  Over 2 s with the rigs' 10 V (the
+    second start falls, the first settles; the verdicts kernel of the full-model optimizes above: 16 rows,
+    clipped)."""
     from ripjax.design.engine import DesignSettings, Engine
 
     plant = ripjax.load_params("qube-servo-2")
-    engine = Engine(DesignSettings(n_sobol=16, params=plant, t_final=2.0))
+    engine = Engine(DesignSettings(n_sobol=16, params=plant, t_final=2.0, u_max=10.0))
     A, B, _, _ = ripjax.linearize(plant)
     np.testing.assert_allclose(engine.gain(ripjax.C2), ripjax.place(A, B, ripjax.C2), rtol=1e-9)
     X = [[0.0, 0.2, 0.0, 0.0], [0.0, 1.2, 0.0, 0.0]]
-    v = ripjax.metrics.verdicts(engine.gain(ripjax.C2), X, params=plant, t_final=2.0)
+    v = ripjax.metrics.verdicts(engine.gain(ripjax.C2), X, params=plant, t_final=2.0, u_max=10.0)
     got = [engine.response(ripjax.C2, x) for x in X]
     assert [r.held for r in got] == v.held.tolist() == [True, False]
     assert [r.caught for r in got] == v.caught.tolist() == [True, False]
