@@ -101,11 +101,12 @@ def test_the_designer_uses_the_library_verdicts(engine):
 
 
 GRID = 8
-"""The maps' grid here: 64 cells, the batch bucket of the 64 Sobol starts (one compiled program for both)."""
-REACH = 0.105
-"""The reaches' grid step (rad) here (the page's is 0.01 rad: 318 + 632 runs per pair; 0.105: 32 + 62, the
-second in the same batch bucket as the map): the check, the engine's reaches are the library's on the same
-grid, needs only a grid."""
+"""The maps' grid here: 64 cells, with the 64 Sobol starts one batch of 128 in :func:`reference`."""
+REACH = 0.21
+"""The reaches' grid step (rad) here (the page's is 0.01 rad: 318 + 632 runs per pair; 0.21: 18 + 32, both
+in the batch bucket of 32 rows, so the reference's two :func:`ripjax.metrics.axis_reach` calls share one
+compiled program): the check, the engine's reaches are the library's on the same grid, needs only a grid
+(C2-like poles' x2 reach, 0.785 rad here, lies inside it)."""
 
 
 @pytest.fixture(scope="module")
