@@ -19,6 +19,8 @@ from ripjax.viz import report as report_module
 from ripjax.viz.report import build_report, check_reproduction_dir
 from ripjax.viz.screenshot import find_chromium, page_width, screenshot
 
+pytestmark = pytest.mark.xdist_group("report")  # with test_report_view.py: one worker, the measures' kernels once
+
 CLAIMS = [
     {"claim": "Open-loop poles", "paper_value": "-9.4328", "ripjax_value": "-9.4328", "agrees": True, "note": ""},
     {"claim": "A[4,1] in eq. (17)", "paper_value": "-10.6959", "ripjax_value": "-20.6959", "agrees": False,
@@ -206,7 +208,9 @@ def test_report_has_region_maps_and_sweeps_for_both_limits(page):
 
 
 def test_region_categories_of_the_report_match_verdicts(measuring):
-    from ripjax.metrics import Category, verdicts
+    from ripjax.metrics import Category, reach_from_mask, verdicts
+    from ripjax.search.measures import SWEEP_ANGLES
+    from ripjax.states import sobol_states
 
     # C2's region map as controller_measures gave it to the module's report (its call, its sizes)
     [(_, _, options, measures)] = measuring[1]
@@ -217,11 +221,29 @@ def test_region_categories_of_the_report_match_verdicts(measuring):
     gx, gy = np.meshgrid(np.linspace(*xr, nx), np.linspace(*yr, ny))
     x0 = np.zeros((nx * ny, 4))
     x0[:, int(ax_x[1]) - 1], x0[:, int(ax_y[1]) - 1] = gx.ravel(), gy.ravel()
-    v = verdicts(np.asarray(m["K"]), x0)
+    # with it, in the same verdicts call, the report's box (n_box Sobol starts, seed 0), its MP sweep over the
+    # pendulum angle and its arm-axis reach grid (max(resolution, 0.01) up to pi, both signs): 556 starts,
+    # the batch bucket of the module's measures (620 starts), so this reuses their compiled program
+    box = sobol_states(options["n_box"])
+    sweep = np.zeros((SWEEP_ANGLES.size, 4))
+    sweep[:, 1] = SWEEP_ANGLES
+    d1 = np.linspace(0.0, np.pi, int(np.ceil(np.pi / max(options["resolution"], 1e-2))) + 1)
+    arm = np.zeros((2 * d1.size, 4))
+    arm[:, 0] = np.concatenate([d1, -d1])
+    starts = np.concatenate([x0, box, sweep, arm])
+    v = verdicts(np.asarray(m["K"]), starts)
+    held, caught, mp = np.asarray(v.held), np.asarray(v.caught), np.asarray(v.mp)
+    cut = np.cumsum([0, x0.shape[0], box.shape[0], sweep.shape[0], d1.size])
     cat = m["by_limit"]["none"]["regions"]
     assert cat.shape == (ny, nx)
-    np.testing.assert_array_equal(cat.ravel() == Category.FELL, ~v.held)
-    np.testing.assert_array_equal(cat.ravel() == Category.CAUGHT, v.caught)
+    np.testing.assert_array_equal(cat.ravel() == Category.FELL, ~held[:cut[1]])
+    np.testing.assert_array_equal(cat.ravel() == Category.CAUGHT, caught[:cut[1]])
+    r = m["by_limit"]["none"]
+    assert r["held_box"] == np.mean(held[cut[1]:cut[2]]) and r["caught_box"] == np.mean(caught[cut[1]:cut[2]])
+    np.testing.assert_allclose(r["sweep"], mp[cut[2]:cut[3]], rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(r["sweep_caught"], caught[cut[2]:cut[3]])
+    assert r["reach_x1_held"] == reach_from_mask(held[cut[3]:cut[4]], held[cut[4]:], d1)
+    assert r["reach_x1_caught"] == reach_from_mask(caught[cut[3]:cut[4]], caught[cut[4]:], d1)
 
 
 def test_missing_explicit_file_says_how_to_make_one(tmp_path, repro):
@@ -233,7 +255,11 @@ def test_missing_explicit_file_says_how_to_make_one(tmp_path, repro):
 
 def test_outside_the_checkout_the_packaged_sets_are_used(tmp_path, repro, optimized, monkeypatch, measured_once):
     monkeypatch.chdir(tmp_path)  # no results/optimized_poles.json here
-    monkeypatch.setattr(report_module, "packaged_optimized_path", lambda: optimized)
+    # one of the module's sets as the "packaged" file (which sets are shown is the subject: one set draws
+    # fewer figures than two)
+    one = tmp_path / "packaged.json"
+    one.write_text(json.dumps({"caught_u_max_10": json.loads(optimized.read_text())["caught_u_max_10"]}))
+    monkeypatch.setattr(report_module, "packaged_optimized_path", lambda: one)
     page = make_report(tmp_path / "r", reproduction_dir=repro, **SMALL).read_text()
     section = _section(page, "Optimised poles")
     assert "results/optimized_poles.json</code> does not exist here" in section
