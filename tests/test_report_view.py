@@ -16,6 +16,7 @@ from ripjax.poles import packaged_optimized_path
 from ripjax.viz.report import plot_mp_panels, recorded_table
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.xdist_group("report")  # with test_report.py: one worker, the measures' kernels once
 
 
 def test_the_optimisers_record_is_a_table_with_one_row_per_set():
