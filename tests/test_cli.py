@@ -45,7 +45,9 @@ def siblings(folder):
 def sweep1(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep") / "s1"
     res = run_captured(["sweep", "--poles", "-1,-5,-1+3j,-1-3j", "--poles", "C2", "--axis", "x2", "--range", "-0.9",
-                        "0.9", "--points", "7", "--t-final", T_FALL, "--out", out])  # the suite's fall horizon
+                        "0.9", "--points", "7", "--t-final", T_FALL, "--u-max", "10", "--out", out])
+    # the suite's fall horizon, and the 10 V limit of the simulate test: one compiled verdict program for the
+    # file (the library's verdicts there, every sweep here; issue 18)
     assert res.returncode == 0, res.stderr
     return out, res
 
@@ -63,12 +65,16 @@ def test_sweep_1d_writes_csv_figure_and_record(sweep1, gains):
     for name, col in (("C1", C1_SLUG), ("C2", "C2")):
         mp = np.array([float(r[f"MP_{col}_rad"]) for r in table])
         assert all(int(r[f"{col}_fell"]) == (m >= np.pi) for r, m in zip(table, mp, strict=True))
+        # the 10 V limit reaches the verdicts: the fallen starts' MP (the whirl) is the library's under the limit
+        lib = verdicts(gains[name], np.column_stack([0 * d, d, 0 * d, 0 * d]), t_final=T_FALL, u_max=10.0)
+        np.testing.assert_allclose(mp, lib.mp, atol=1e-6)
         # an independent reference: scipy DOP853 at 1e-12 for the start x2 = 0.6
-        _, x = reference_run(gains[name], [0, 0.6, 0, 0], t_final=T_FALL, n_eval=2001)
+        _, x = reference_run(gains[name], [0, 0.6, 0, 0], t_final=T_FALL, u_max=10.0, n_eval=2001)
         assert abs(mp[5] - min(np.abs(x[:, 1]).max(), 2 * np.pi)) < 1e-6
     record = json.loads((out / "run.json").read_text())
     assert record["precision"] == "float64" and record["params"] == ripjax.PAPER_PARAMS.to_dict()
     assert record["settings"]["t_final"] == T_FALL and record["settings"]["points"] == [7]
+    assert record["settings"]["u_max"] == 10.0
     c1 = record["controllers"][0]
     # one name per controller: the label printed, its slug in the columns
     assert c1["label"] == "-1, -5, -1±3j (= C1)" and c1["slug"] == C1_SLUG and c1["source"] == "-1,-5,-1+3j,-1-3j"
@@ -99,7 +105,7 @@ def test_sweep_2d_with_a_parameter_file_and_force(tmp_path, here, capsys):
     (out / "old.txt").write_text("a previous result")
     (out / "run.json").write_text('{"command": "ripjax sweep", "ripjax_version": "0"}')  # --force: ripjax's own
     args = ["sweep", "--poles", "C2", "--axis", "x1", "x2", "--range", "-1", "1", "-1.2", "1.2", "--points", "4", "3",
-            "--t-final", "0.5", "--params", pfile, "--out", out, "--quiet"]
+            "--t-final", "0.5", "--u-max", "10", "--params", pfile, "--out", out, "--quiet"]  # sweep1's program
     assert run_here(args) == 2
     one_line(capsys.readouterr().err, "sweep", "pass --force to replace them")
     res = run_captured([*args, "--force"])
