@@ -1,6 +1,7 @@
 """The robust search on the rig (ripjax.search.robust): the plant aggregate, its gradient against finite
 differences, the hard scores against rig_verdicts, and the searches' bookkeeping on a tiny problem."""
 
+import jax
 import numpy as np
 import pytest
 
@@ -83,34 +84,46 @@ def test_hard_scores_are_rig_verdicts_per_plant(gains, plants2):
 def test_searches_keep_their_best_iterate_and_history(plants2):
     X, plants = X3, plants2
     theta0 = poles_to_theta(ripjax.C2)
-    g = run_robust_gradient(theta0, X, plants, 0.5, t_final=T_FALL, eval_every=1, aggregate=AGG)
+    # step and evaluation budgets (the same runs on every machine) instead of a 0.5 s wall-clock cap each
+    g = run_robust_gradient(theta0, X, plants, steps=2, t_final=T_FALL, eval_every=1, aggregate=AGG)
     hard = [h["train_hard"] for h in g["history"] if "train_hard" in h]
     assert g["steps"] >= 1 and g["best_train_hard"] == max(hard)
     assert g["history"][0]["step"] == 0 and "surrogate" in g["history"][0]
     K = np.asarray(g["K"])
     assert float(AGG(rig_caught_per_plant(K, X, plants, t_final=T_FALL))) == pytest.approx(g["best_train_hard"])
-    c = run_robust_cmaes(theta0, X, plants, 0.5, t_final=T_FALL, popsize=4, aggregate=AGG)
-    assert c["evals"] >= 1 and c["history"][-1]["train_hard"] == c["best_train_hard"]
+    # CMA-ES from C1, which catches none of these starts: its best is not its start, so the K check below
+    # compares the kept iterate, not the start (from C2 every iterate scored 1.0)
+    c = run_robust_cmaes(poles_to_theta(ripjax.C1), X, plants, evaluations=9, t_final=T_FALL, popsize=4, aggregate=AGG)
+    assert c["evals"] == 9 and c["history"][-1]["train_hard"] == c["best_train_hard"]
+    assert c["best_train_hard"] > c["history"][0]["train_hard"]
     assert [h["train_hard"] for h in c["history"]] == sorted(h["train_hard"] for h in c["history"])
     assert float(AGG(rig_caught_per_plant(np.asarray(c["K"]), X, plants, DEFAULT_RIG, T_FALL))) == \
         pytest.approx(c["best_train_hard"])
 
 
 def test_sensitivity_is_one_parameter_at_a_time(gains):
-    """Each entry equals rig_verdicts on the plant with that one parameter moved to the tolerance's end."""
+    """Each entry equals rig_verdicts on the plant with that one parameter moved to the tolerance's end, for every
+    field.  Over T_FALL: all four starts are caught on the nominal plant and some ends lose some of them (over
+    1 s nothing had settled, so every entry but one was 0 and the comparison had nothing to compare)."""
     from ripjax.rig import TOLERANT_FIELDS
     from ripjax.search.rig_measures import rig_sensitivity
 
     X = np.array([[0.0, 0.2, 0.0, 0.0], [0.0, 0.75, 0.0, 0.0], [1.0, -0.3, 0.0, 2.0], [0.0, 0.8, 0.0, -1.0]])
-    rig = DEFAULT_RIG.replace(tolerance=0.3)  # over 1 s, where 0.75 and 0.8 rad are near the held boundary
-    s = rig_sensitivity(gains["C2"], rig, x0=X, t_final=1.0)
+    rig = DEFAULT_RIG.replace(tolerance=0.3)
+    s = rig_sensitivity(gains["C2"], rig, x0=X, t_final=T_FALL)
     assert set(s["fields"]) == set(TOLERANT_FIELDS) and s["tolerance"] == 0.3
     nom = ripjax.PAPER_PARAMS.to_dict()
-    for k in ("Km", "Kf"):
-        for end, f in (("low", 0.7), ("high", 1.3)):
-            p = ripjax.PAPER_PARAMS.replace(**{k: nom[k] * f})
-            assert s["fields"][k][end] == rig_verdicts(gains["C2"], X, rig=rig, params=p, t_final=1.0).caught.mean()
-    assert s["nominal"] == rig_verdicts(gains["C2"], X, rig=rig, t_final=1.0).caught.mean()
+
+    def caught(*plants):  # rig_verdicts on each plant, as a batch of two (test_hard_scores' compiled kernel)
+        batch = jax.tree_util.tree_map(lambda *v: np.array(v), *plants)
+        return rig_verdicts(gains["C2"], X, rig=rig, params=batch, t_final=T_FALL).caught.mean(axis=1)
+
+    for k in TOLERANT_FIELDS:
+        low, high = caught(*(ripjax.PAPER_PARAMS.replace(**{k: nom[k] * f}) for f in (0.7, 1.3)))
+        assert (s["fields"][k]["low"], s["fields"][k]["high"]) == (low, high), k
+    assert np.all(s["nominal"] == caught(ripjax.PAPER_PARAMS, ripjax.PAPER_PARAMS))
+    ends = {s["fields"][k][end] for k in TOLERANT_FIELDS for end in ("low", "high")}
+    assert len(ends) >= 3 and ends != {s["nominal"]}  # the ends differ from the nominal and from each other
     drops = [s["fields"][k]["drop"] for k in s["ranking"]]
     assert drops == sorted(drops, reverse=True)
     km = s["fields"]["Km"]
