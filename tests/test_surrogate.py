@@ -79,15 +79,16 @@ def test_hard_fraction_matches_the_paper_loop(gains):
 
 @pytest.mark.parametrize("objective,where,u_max,t_final", [
     *[("caught", w, 10.0, T_FALL) for w in ("C1", "C2", "random")],
-    *[("held", w, None, WIRING_T) for w in ("C1", "C2", "random")],
+    *[("held", w, None, WIRING_T) for w in ("C1", "C2", "random", "slow")],
 ])
 def test_gradient_through_the_whole_chain_matches_central_differences(objective, where, u_max, t_final):
     """theta -> poles -> K -> rollouts -> surrogate, forward mode against central differences (float64).
 
-    Each (objective, saturation, horizon) compiles its own gradient kernel (~7 CPU-s), so the two cover
-    each part once at the three points: the caught indicator with the smoothed clip over T_FALL (a
-    catch takes time), the held indicator without a limit over WIRING_T (some starts fall), which is
-    test_population's full-batch reference kernel (the same settings and 16 states; issue 18)."""
+    Each (objective, saturation, horizon) compiles its own gradient kernel (~7 CPU-s), so two kernels cover
+    each part once, at C1, C2 and a random point: the caught indicator with the smoothed clip over T_FALL (a
+    catch takes time), and the held indicator without a limit over WIRING_T (some starts fall; also at
+    test_population's slower design), which is test_population's full-batch reference kernel (the same
+    settings and 16 states; issue 18)."""
     settings = SearchSettings(init="C2", u_max=u_max, n_train=16, t_final=t_final, objective=objective,
                               grad_clip_quantile=None)  # the exact gradient of the surrogate
     X = jnp.asarray(sobol_states(16, settings.region, seed=5))
@@ -95,6 +96,8 @@ def test_gradient_through_the_whole_chain_matches_central_differences(objective,
     if where == "random":
         # a seeded random point in the part of the box where some starts are caught (a gradient exists)
         theta = jnp.asarray(poles_to_theta(ripjax.C2) + np.random.default_rng(7).normal(scale=0.3, size=4))
+    elif where == "slow":  # test_population's slower design
+        theta = jnp.asarray(poles_to_theta(np.array([-2.0, -3.0, -1.5 + 1j, -1.5 - 1j])))
     else:
         theta = jnp.asarray(poles_to_theta(getattr(ripjax, where)))
     tau, width, softness = jnp.asarray(0.3), jnp.asarray(0.5), jnp.asarray(0.5)
