@@ -179,3 +179,5 @@ def test_the_designer_runs_on_a_preset():
     got = [engine.response(ripjax.C2, x) for x in X]
     assert [r.held for r in got] == v.held.tolist() == [True, False]
     assert [r.caught for r in got] == v.caught.tolist() == [True, False]
+    # and the 10 V is the one applied: the falling start's input sits on the clip, never past it
+    assert np.abs(got[1].u).max() == pytest.approx(10.0, abs=1e-12) and got[1].peak_u == pytest.approx(10.0)
