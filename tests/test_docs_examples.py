@@ -42,8 +42,10 @@ FREE = "free lines"
 SHRINK = {
     "ripjax sweep --poles C1 --poles C2 --axis x2 --range -1 1 --points 201 --rig default":
         {"--points": ["11"], "--t-final": ["0.5"]},
-    "ripjax measure --poles C2 --poles optimized:rig_robust --rig default":
-        {"--n-validation": ["16"], "--plants": ["2"], "--t-final": ["0.5"]},
+    "ripjax measure --poles C2 --poles optimized:rig_robust --rig default":  # in float32, as the optimize --rig
+        # example below it: its held-out measures are these (16 states x 2 plants), so the two share compiled
+        # programs (float64 measure --rig: tests/test_cli_rig.py, against rig_measures)
+        {"--n-validation": ["16"], "--plants": ["2"], "--t-final": ["0.5"], "--float32": []},
     "ripjax optimize --rig default":
         {"--evaluations": ["9"], "--plants": ["2"], "--n-train": ["16"], "--n-validation": ["16"],
          "--validation-plants": ["2"], "--t-final": ["0.5"], FREE: ["poles: ", "K: "]},
