@@ -7,10 +7,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import jax
-
 from ..errors import InputError
-from ..sharding import use_all_cpu_cores
 
 __all__ = ["compile_cache_dir", "configure_entry_point", "cpu_devices"]
 
@@ -51,6 +48,10 @@ def configure_entry_point(*, float64: bool) -> None:
     set; kept as they are if JAX is already running in this process),
     the precision, and the persistent compilation cache of :func:`compile_cache_dir` (about 13 % of a short
     run's time, docs/cli.md).  Changes JAX's global configuration, on purpose."""
+    import jax  # here, not at the top: the command checks its input (and $RIPJAX_CPU_DEVICES) without JAX
+
+    from ..sharding import use_all_cpu_cores
+
     try:
         use_all_cpu_cores(cpu_devices())
     except RuntimeError:  # JAX already running (called in-process): keep its devices
