@@ -100,7 +100,8 @@ def test_gradient_through_the_whole_chain_matches_central_differences(objective,
         theta = jnp.asarray(poles_to_theta(np.array([-2.0, -3.0, -1.5 + 1j, -1.5 - 1j])))
     else:
         theta = jnp.asarray(poles_to_theta(getattr(ripjax, where)))
-    tau, width, softness = jnp.asarray(0.3), jnp.asarray(0.5), jnp.asarray(0.5)
+    # float64 arrays, not weakly typed ones: the program of test_population's reference (the same types)
+    tau, width, softness = (jnp.asarray(v, X.dtype) for v in (0.3, 0.5, 0.5))
     grad, (val, _) = vg(theta, tau, width, softness)
     f = lambda t: float(vg(t, tau, width, softness)[1][0])  # noqa: E731
     h = 1e-6
