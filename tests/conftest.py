@@ -186,6 +186,11 @@ FILE_SECONDS = json.loads((Path(__file__).parent / "file_seconds.json").read_tex
 missing from it (a new one) counts one second per test, and a stale number costs balance, never a result."""
 
 
+UNIT_SECONDS: dict = {}
+"""The seconds of each unit (the sum of its files' :data:`FILE_SECONDS`) that ordered this session's
+collection, before ``-m``/``-k`` deselect anything (``tests/test_suite_order.py`` checks the order)."""
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """One xdist unit per test file, the most expensive first (pytest-xdist ``--dist loadgroup`` with
@@ -204,9 +209,11 @@ def pytest_collection_modifyitems(config, items):
     cost = collections.Counter()
     for path in dict.fromkeys(item.path for item in items):
         cost[path] = FILE_SECONDS.get(path.name, sum(1.0 for item in items if item.path == path))
-    unit_cost = collections.Counter()
+    unit_cost = UNIT_SECONDS
+    unit_cost.clear()
     for path in cost:
-        unit_cost[next(group[item] for item in items if item.path == path)] += cost[path]
+        g = next(group[item] for item in items if item.path == path)
+        unit_cost[g] = unit_cost.get(g, 0.0) + cost[path]
     first = {path: k for k, path in enumerate(dict.fromkeys(item.path for item in items))}
     items.sort(key=lambda item: (-unit_cost[group[item]], group[item], first[item.path]))
 

@@ -31,12 +31,13 @@ def test_every_file_is_one_unit_and_the_expensive_units_come_first(request):
         assert unit_of.setdefault(item.path.name, g) == g, f"{item.path.name} is in two units"
     for g, names in files.items():  # a file's own unit is named after it; a shared one by its mark
         assert names == {g + ".py"} if g + ".py" in names else len(names) >= 1
-    # in non-increasing order of their measured seconds (a file not in the table: one second per test)
-    def seconds(names):
-        return sum(conftest.FILE_SECONDS.get(n, sum(1.0 for it in items if it.path.name == n)) for n in names)
-    costs = [seconds(files[g]) for g in runs]
+    # in non-increasing order of their measured seconds (a file not in the table: one second per test),
+    # counted over the unit's whole files, as collected before -m or -k deselected any of their tests
+    for g, names in files.items():
+        table = sum(conftest.FILE_SECONDS.get(n, 0.0) for n in names)
+        assert conftest.UNIT_SECONDS[g] >= table - 1e-9, (g, conftest.UNIT_SECONDS[g], table)
+    costs = [conftest.UNIT_SECONDS[g] for g in runs]
     assert costs == sorted(costs, reverse=True)
-
 
 def test_the_table_is_each_files_seconds_from_a_times_file():
     mod = _file_seconds_module()
