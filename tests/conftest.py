@@ -202,20 +202,18 @@ def pytest_collection_modifyitems(config, items):
     same 897 tests took 601 worker-seconds so, 564 as files).  Largest first, the workers end on small
     files and finish together.  Files that share a computed result share a unit (an explicit
     ``xdist_group`` mark: the reproduction's two files)."""
+    group, tests_in = {}, collections.Counter()
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(item.path.name.removesuffix(".py")))
-    group = {item: item.get_closest_marker("xdist_group").args[0] for item in items}
-    cost = collections.Counter()
-    for path in dict.fromkeys(item.path for item in items):
-        cost[path] = FILE_SECONDS.get(path.name, sum(1.0 for item in items if item.path == path))
-    unit_cost = UNIT_SECONDS
-    unit_cost.clear()
-    for path in cost:
-        g = next(group[item] for item in items if item.path == path)
-        unit_cost[g] = unit_cost.get(g, 0.0) + cost[path]
-    first = {path: k for k, path in enumerate(dict.fromkeys(item.path for item in items))}
-    items.sort(key=lambda item: (-unit_cost[group[item]], group[item], first[item.path]))
+        group[item] = item.get_closest_marker("xdist_group").args[0]
+        tests_in[item.path] += 1
+    unit_of = {item.path: group[item] for item in items}
+    UNIT_SECONDS.clear()
+    for path, n in tests_in.items():
+        UNIT_SECONDS[unit_of[path]] = UNIT_SECONDS.get(unit_of[path], 0.0) + FILE_SECONDS.get(path.name, float(n))
+    first = {path: k for k, path in enumerate(tests_in)}
+    items.sort(key=lambda item: (-UNIT_SECONDS[group[item]], group[item], first[item.path]))
 
 
 # ---------------------------------------------------------------- the quick loop: pytest -m "not slow"

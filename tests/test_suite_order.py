@@ -29,8 +29,9 @@ def test_every_file_is_one_unit_and_the_expensive_units_come_first(request):
     for item, g in zip(items, groups, strict=True):
         files.setdefault(g, set()).add(item.path.name)
         assert unit_of.setdefault(item.path.name, g) == g, f"{item.path.name} is in two units"
-    for g, names in files.items():  # a file's own unit is named after it; a shared one by its mark
-        assert names == {g + ".py"} if g + ".py" in names else len(names) >= 1
+    for g, names in files.items():  # a unit named after a file holds that file only
+        if g + ".py" in names:
+            assert names == {g + ".py"}, (g, names)
     # in non-increasing order of their measured seconds (a file not in the table: one second per test),
     # counted over the unit's whole files, as collected before -m or -k deselected any of their tests
     for g, names in files.items():
@@ -38,6 +39,7 @@ def test_every_file_is_one_unit_and_the_expensive_units_come_first(request):
         assert conftest.UNIT_SECONDS[g] >= table - 1e-9, (g, conftest.UNIT_SECONDS[g], table)
     costs = [conftest.UNIT_SECONDS[g] for g in runs]
     assert costs == sorted(costs, reverse=True)
+
 
 def test_the_table_is_each_files_seconds_from_a_times_file():
     mod = _file_seconds_module()
